@@ -1,0 +1,16 @@
+# The simulated 6-DoF arm + gripper (joshua/envs/assets/sim_arm.xml), as the robot config sees it.
+name: sim_arm
+mjcf: joshua/envs/assets/sim_arm.xml
+joint_state_topic: /joint_states
+command_topic: /sim_arm/position_commands
+joints:
+  - {name: shoulder_pan,  lower: -3.1416, upper: 3.1416, max_velocity: 3.0, default_position: 0.0}
+  - {name: shoulder_lift, lower: -1.5708, upper: 1.5708, max_velocity: 3.0, default_position: 0.0}
+  - {name: elbow,         lower: -2.6180, upper: 2.6180, max_velocity: 3.0, default_position: 0.0}
+  - {name: wrist_1,       lower: -3.1416, upper: 3.1416, max_velocity: 4.0, default_position: 0.0}
+  - {name: wrist_2,       lower: -1.5708, upper: 1.5708, max_velocity: 4.0, default_position: 0.0}
+  - {name: wrist_3,       lower: -3.1416, upper: 3.1416, max_velocity: 4.0, default_position: 0.0}
+  - {name: gripper,       lower: 0.0,     upper: 0.04,   max_velocity: 0.2, default_position: 0.0}
+cameras:
+  - {name: front, topic: /camera/front/image_raw, width: 128, height: 128, encoding: rgb8, fps: 30}
+  - {name: wrist, topic: /camera/wrist/image_raw, width: 128, height: 128, encoding: rgb8, fps: 30}

@@ -1,0 +1,145 @@
+"""Defaults and checks that make a SystemConfig runnable, shared by the Hydra and .pbtxt paths.
+
+`finalize` = `apply_defaults` then `validate`. It is idempotent, so Hydra → pbtxt → load → finalize
+gives back the identical message, and the written .pbtxt holds every value the run used.
+"""
+
+from __future__ import annotations
+
+import math
+
+from joshua.config.errors import ConfigError
+from joshua.proto import joshua_pb2
+
+SystemConfig = joshua_pb2.SystemConfig
+ModelConfig = joshua_pb2.ModelConfig
+
+DEFAULT_OUTPUT_TOPIC = "/action_commands"
+DEFAULT_OUTPUT_MSG_TYPE = "std_msgs/Float64MultiArray"
+DEFAULT_JOINT_STATE_TOPIC = "/joint_states"
+DEFAULT_CONTROL_RATE_HZ = 30.0
+
+# Message types the inference node can subscribe to / publish (the ROS node issue implements them).
+INPUT_MSG_TYPES = (
+    "sensor_msgs/Image",
+    "sensor_msgs/CompressedImage",
+    "sensor_msgs/JointState",
+    "std_msgs/String",
+)
+OUTPUT_MSG_TYPES = (
+    "std_msgs/Float64MultiArray",
+    "trajectory_msgs/JointTrajectory",
+    "sensor_msgs/JointState",
+)
+
+
+def apply_defaults(config: SystemConfig) -> SystemConfig:
+    """Fill the values a run needs but a short preset may leave out (in place; returns config)."""
+    robot = config.robot
+    if not robot.joint_state_topic:
+        robot.joint_state_topic = DEFAULT_JOINT_STATE_TOPIC
+    if config.operation_mode == joshua_pb2.AI_INFERENCE:
+        model = config.ai.model
+        if not model.output_topic:
+            model.output_topic = DEFAULT_OUTPUT_TOPIC
+        if not model.output_msg_type:
+            model.output_msg_type = DEFAULT_OUTPUT_MSG_TYPE
+        if not model.device:
+            model.device = "cpu"
+        if model.trigger == ModelConfig.TRIGGER_DEFAULT:
+            model.trigger = ModelConfig.TIMER
+        if model.control_rate_hz == 0:
+            model.control_rate_hz = DEFAULT_CONTROL_RATE_HZ
+        if model.action_dim == 0 and len(robot.joints):
+            model.action_dim = len(robot.joints)
+    return config
+
+
+def _require(condition: bool, message: str) -> None:
+    if not condition:
+        raise ConfigError(message)
+
+
+def _finite_non_negative(value: float, path: str) -> None:
+    _require(math.isfinite(value), f"{path} = {value}: must be a finite number")
+    _require(value >= 0, f"{path} = {value}: must be >= 0")
+
+
+def _validate_robot(robot: joshua_pb2.RobotConfig) -> None:
+    seen: set[str] = set()
+    for i, joint in enumerate(robot.joints):
+        path = f"robot.joints[{i}]"
+        _require(bool(joint.name), f"{path}.name is required")
+        _require(joint.name not in seen, f"{path}.name {joint.name!r} appears twice; joint names must be unique")
+        seen.add(joint.name)
+        _require(
+            joint.lower <= joint.upper,
+            f"{path} ({joint.name}): lower {joint.lower} > upper {joint.upper}; lower must be <= upper",
+        )
+        _finite_non_negative(joint.max_velocity, f"{path}.max_velocity")
+        _finite_non_negative(joint.max_effort, f"{path}.max_effort")
+    for i, camera in enumerate(robot.cameras):
+        path = f"robot.cameras[{i}]"
+        _require(bool(camera.name), f"{path}.name is required")
+        _require(bool(camera.topic), f"{path}.topic is required ({camera.name})")
+        _finite_non_negative(camera.fps, f"{path}.fps")
+
+
+def _validate_model(model: ModelConfig, robot: joshua_pb2.RobotConfig) -> None:
+    _require(
+        model.type != joshua_pb2.UNKNOWN_MODEL or bool(model.target),
+        "ai.model.type is required for AI_INFERENCE (e.g. RANDOM_NOISE, SMOL_VLA, PPO_POLICY)",
+    )
+    _require(model.action_dim > 0, "ai.model.action_dim is required (> 0), or give robot.joints")
+    if len(robot.joints):
+        _require(
+            model.action_dim == len(robot.joints),
+            f"ai.model.action_dim = {model.action_dim} but robot.joints has {len(robot.joints)}; "
+            "actions are one per robot joint",
+        )
+    rate = model.control_rate_hz
+    _require(math.isfinite(rate) and rate > 0, f"ai.model.control_rate_hz = {rate}: must be > 0 (Hz)")
+    _finite_non_negative(model.max_input_age_ms, "ai.model.max_input_age_ms")
+    _require(
+        model.output_msg_type in OUTPUT_MSG_TYPES,
+        f"ai.model.output_msg_type {model.output_msg_type!r} is not supported; allowed: {', '.join(OUTPUT_MSG_TYPES)}",
+    )
+    names = []
+    for i, topic in enumerate(model.input_topics):
+        path = f"ai.model.input_topics[{i}]"
+        _require(bool(topic.name), f"{path}.name is required")
+        _require(
+            topic.msg_type in INPUT_MSG_TYPES,
+            f"{path}.msg_type {topic.msg_type!r} ({topic.name}) is not supported; allowed: {', '.join(INPUT_MSG_TYPES)}",
+        )
+        names.append(topic.name)
+    if model.trigger == ModelConfig.ON_MESSAGE:
+        _require(bool(model.trigger_topic), "ai.model.trigger_topic is required when trigger is ON_MESSAGE")
+        _require(
+            model.trigger_topic in names,
+            f"ai.model.trigger_topic {model.trigger_topic!r} is not one of ai.model.input_topics: {names}",
+        )
+    if model.HasField("random_noise"):
+        noise = model.random_noise
+        _require(
+            noise.noise_lower_bound <= noise.noise_upper_bound,
+            f"ai.model.random_noise: noise_lower_bound {noise.noise_lower_bound} > "
+            f"noise_upper_bound {noise.noise_upper_bound}",
+        )
+
+
+def validate(config: SystemConfig) -> SystemConfig:
+    """Raise ConfigError naming the first field that is missing or out of range."""
+    if config.operation_mode == joshua_pb2.OPERATION_MODE_UNSPECIFIED:
+        allowed = [n for n in joshua_pb2.OperationMode.keys() if n != "OPERATION_MODE_UNSPECIFIED"]
+        raise ConfigError(f"operation_mode is required; allowed: {', '.join(allowed)}")
+    _validate_robot(config.robot)
+    _finite_non_negative(config.run.duration_s, "run.duration_s")
+    if config.operation_mode == joshua_pb2.AI_INFERENCE:
+        _require(config.ai.HasField("model"), "ai.model is required for AI_INFERENCE")
+        _validate_model(config.ai.model, config.robot)
+    return config
+
+
+def finalize(config: SystemConfig) -> SystemConfig:
+    return validate(apply_defaults(config))
