@@ -12,7 +12,14 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
-from joshua.config import SYSTEM_CONFIG_FILENAME, ConfigError, compile_config, finalize, load_pbtxt, save_pbtxt
+from joshua.config import (
+    SYSTEM_CONFIG_FILENAME,
+    ConfigError,
+    compile_config,
+    finalize,
+    load_pbtxt,
+    save_pbtxt,
+)
 from joshua.config.compose import CONF_DIR, register_resolvers
 from joshua.proto import joshua_pb2
 

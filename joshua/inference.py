@@ -7,9 +7,11 @@ model errors) and the printed summary are identical whichever way the pipeline i
 
 from __future__ import annotations
 
+import json
 import logging
 import time
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 
@@ -182,4 +184,8 @@ def run_inference(config: joshua_pb2.SystemConfig) -> CycleStats:
 
         stats = run_node(config)
     stats.print_summary()
+    if config.run.output_dir:  # machine-readable twin of the table, beside system_config.pbtxt
+        path = Path(config.run.output_dir) / "summary.json"
+        path.write_text(json.dumps(stats.summary(), indent=2) + "\n")
+        log.info("summary: %s", path)
     return stats

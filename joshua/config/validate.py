@@ -38,7 +38,7 @@ def apply_defaults(config: SystemConfig) -> SystemConfig:
     robot = config.robot
     if not robot.joint_state_topic:
         robot.joint_state_topic = DEFAULT_JOINT_STATE_TOPIC
-    if config.operation_mode == joshua_pb2.AI_INFERENCE:
+    if config.operation_mode == joshua_pb2.AI_INFERENCE and config.ai.HasField("model"):
         model = config.ai.model
         if not model.output_topic:
             model.output_topic = DEFAULT_OUTPUT_TOPIC
@@ -131,7 +131,7 @@ def _validate_model(model: ModelConfig, robot: joshua_pb2.RobotConfig) -> None:
 def validate(config: SystemConfig) -> SystemConfig:
     """Raise ConfigError naming the first field that is missing or out of range."""
     if config.operation_mode == joshua_pb2.OPERATION_MODE_UNSPECIFIED:
-        allowed = [n for n in joshua_pb2.OperationMode.keys() if n != "OPERATION_MODE_UNSPECIFIED"]
+        allowed = [v.name for v in joshua_pb2.OperationMode.DESCRIPTOR.values if v.number != 0]
         raise ConfigError(f"operation_mode is required; allowed: {', '.join(allowed)}")
     _validate_robot(config.robot)
     _finite_non_negative(config.run.duration_s, "run.duration_s")

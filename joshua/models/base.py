@@ -28,10 +28,12 @@ def model_config_from(config: ModelConfig | dict[str, Any] | None = None, **fiel
         if fields:
             raise TypeError("pass either a ModelConfig or keyword fields, not both")
         return config
+    from omegaconf import Container, OmegaConf
+
     data = dict(config or {})
     data.update(fields)
-    message = dict_to_message(data, ModelConfig())
-    return message
+    data = {k: OmegaConf.to_container(v, resolve=True) if isinstance(v, Container) else v for k, v in data.items()}
+    return dict_to_message(data, ModelConfig())
 
 
 class ModelBase(ABC):
@@ -44,6 +46,11 @@ class ModelBase(ABC):
 
     def __init__(self, config: ModelConfig | dict[str, Any] | None = None, **fields: Any):
         self.config = model_config_from(config, **fields)
+        if not self.config.target:  # record which class built it (Hydra strips `_target_` from kwargs)
+            recorded = ModelConfig()
+            recorded.CopyFrom(self.config)
+            recorded.target = f"{type(self).__module__}.{type(self).__qualname__}"
+            self.config = recorded
         self.device = self._resolve_device()
         self.joint_lower: np.ndarray | None = None
         self.joint_upper: np.ndarray | None = None
@@ -97,5 +104,5 @@ class ModelBase(ABC):
         output = self.inference(processed)
         return self.postprocess_output(output)
 
-    def close(self) -> None:
+    def close(self) -> None:  # noqa: B027 - optional hook, deliberately not abstract
         """Release resources (GPU memory, files). The node calls it at shutdown."""
