@@ -10,6 +10,7 @@ from __future__ import annotations
 import json
 import logging
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -65,6 +66,11 @@ class CycleStats:
     model_errors: int = 0
     latencies: list[float] = field(default_factory=list)
     skip_reasons: dict[str, int] = field(default_factory=dict)
+    # Filled by the ROS 2 node (joshua.ros.inference_node); shown in the summary only when non-zero.
+    missed_ticks: int = 0              # timer ticks lost because a cycle overran the control period
+    rejected_messages: int = 0         # malformed input messages dropped before reaching the model
+    chunk_actions_discarded: int = 0   # queued chunk actions replaced by a newer chunk / dropped on stale input
+    input_latencies: list[float] = field(default_factory=list)  # trigger message stamp → action published
 
     def skip(self, reason: str) -> None:
         self.skipped += 1
@@ -74,7 +80,7 @@ class CycleStats:
         return float(np.percentile(self.latencies, q) * 1e3) if self.latencies else float("nan")
 
     def summary(self) -> dict[str, float | int]:
-        return {
+        summary: dict[str, float | int] = {
             "cycles": self.cycles,
             "actions": self.actions_published,
             "skipped": self.skipped,
@@ -83,6 +89,13 @@ class CycleStats:
             "latency_p50_ms": round(self.percentile_ms(50), 4),
             "latency_p99_ms": round(self.percentile_ms(99), 4),
         }
+        for key in ("missed_ticks", "rejected_messages", "chunk_actions_discarded"):
+            if getattr(self, key):
+                summary[key] = getattr(self, key)
+        if self.input_latencies:
+            summary["input_to_publish_p50_ms"] = round(float(np.percentile(self.input_latencies, 50) * 1e3), 4)
+            summary["input_to_publish_p99_ms"] = round(float(np.percentile(self.input_latencies, 99) * 1e3), 4)
+        return summary
 
     def print_summary(self, title: str = "inference summary") -> None:
         from rich.console import Console
@@ -117,15 +130,30 @@ def synthetic_observation(config: joshua_pb2.SystemConfig, rng: np.random.Genera
     )
 
 
-def run_cycle(model: ModelBase, guard: ActionGuard, observation: Observation, stats: CycleStats) -> dict | None:
-    """One cycle: forward, guard, count. Returns the safe output dict or None (reason counted)."""
+def run_cycle(
+    model: ModelBase,
+    guard: ActionGuard,
+    observation: Observation,
+    stats: CycleStats,
+    on_error: Callable[[BaseException], None] | None = None,
+) -> dict | None:
+    """One cycle: forward, guard, count. Returns the safe output dict or None (reason counted).
+
+    A model exception is counted in `stats.model_errors` and passed to `on_error` (default: logged
+    with its traceback), so a node can throttle its logging of a model that fails every cycle.
+    """
     start = time.perf_counter()
     stats.cycles += 1
     try:
         output = model.forward(observation)
-    except Exception:  # a model bug must not stop the robot's node; it is logged and counted
+        if not isinstance(output, dict) or "actions" not in output:
+            raise TypeError(f"model output must be a dict with 'actions', got {type(output).__name__}")
+    except Exception as err:  # a model bug must not stop the robot's node; it is logged and counted
         stats.model_errors += 1
-        log.exception("model forward failed (cycle %d)", stats.cycles)
+        if on_error is None:
+            log.exception("model forward failed (cycle %d)", stats.cycles)
+        else:
+            on_error(err)
         return None
     actions, reason = guard.check(output["actions"])
     if actions is None:

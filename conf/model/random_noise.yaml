@@ -5,7 +5,8 @@ checkpoint: ""
 device: cpu
 action_dim: ${len:${robot.joints}}
 seed: 0
-trigger: TIMER
+trigger: TIMER                  # TIMER: a cycle every 1/control_rate_hz; ON_MESSAGE: one per trigger_topic message
+trigger_topic: /joint_states    # used by ON_MESSAGE (`ai.model.trigger=ON_MESSAGE` is enough)
 control_rate_hz: 30.0
 max_input_age_ms: 500.0
 enable_control: false   # careful default: compute and log; set true to move the robot

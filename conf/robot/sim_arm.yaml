@@ -2,15 +2,15 @@
 name: sim_arm
 mjcf: joshua/envs/assets/sim_arm.xml
 joint_state_topic: /joint_states
-command_topic: /sim_arm/position_commands
+command_topic: /action_commands   # the inference node's default ai.model.output_topic; teleop publishes here too
 joints:
   - {name: shoulder_pan,  lower: -3.1416, upper: 3.1416, max_velocity: 3.0, default_position: 0.0}
-  - {name: shoulder_lift, lower: -1.5708, upper: 1.5708, max_velocity: 3.0, default_position: 0.0}
-  - {name: elbow,         lower: -2.6180, upper: 2.6180, max_velocity: 3.0, default_position: 0.0}
-  - {name: wrist_1,       lower: -3.1416, upper: 3.1416, max_velocity: 4.0, default_position: 0.0}
+  - {name: shoulder_lift, lower: -1.5708, upper: 1.5708, max_velocity: 3.0, default_position: 0.3}
+  - {name: elbow,         lower: -2.6180, upper: 2.6180, max_velocity: 3.0, default_position: 1.7}
+  - {name: wrist_1,       lower: -3.1416, upper: 3.1416, max_velocity: 4.0, default_position: 1.14}
   - {name: wrist_2,       lower: -1.5708, upper: 1.5708, max_velocity: 4.0, default_position: 0.0}
   - {name: wrist_3,       lower: -3.1416, upper: 3.1416, max_velocity: 4.0, default_position: 0.0}
-  - {name: gripper,       lower: 0.0,     upper: 0.04,   max_velocity: 0.2, default_position: 0.0}
+  - {name: gripper,       lower: 0.0,     upper: 0.04,   max_velocity: 0.2, default_position: 0.04}
 cameras:
   - {name: front, topic: /camera/front/image_raw, width: 128, height: 128, encoding: rgb8, fps: 30}
   - {name: wrist, topic: /camera/wrist/image_raw, width: 128, height: 128, encoding: rgb8, fps: 30}

@@ -20,6 +20,8 @@ from joshua.proto import joshua_pb2
 
 # Hydra's key for a class path; stored in the proto field `target` of the same message.
 HYDRA_TARGET_KEY = "_target_"
+# Top-level key listing Hydra-only alias keys that compile_config drops (see compile_config).
+ALIASES_KEY = "_aliases_"
 _FREE_FORM_TYPES = {"google.protobuf.Struct", "google.protobuf.Value", "google.protobuf.ListValue"}
 
 
@@ -148,6 +150,10 @@ def compile_config(cfg: Any) -> joshua_pb2.SystemConfig:
     else:
         data = dict(cfg)
     data.pop("hydra", None)
+    # Top-level command-line aliases (e.g. train.yaml's `seed`, `resume`, `backend`): their values
+    # were interpolated into SystemConfig fields above, so the alias keys themselves are dropped.
+    for alias in data.pop(ALIASES_KEY, None) or []:
+        data.pop(alias, None)
     return dict_to_message(data, joshua_pb2.SystemConfig())
 
 

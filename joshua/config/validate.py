@@ -52,6 +52,10 @@ def apply_defaults(config: SystemConfig) -> SystemConfig:
             model.control_rate_hz = DEFAULT_CONTROL_RATE_HZ
         if model.action_dim == 0 and len(robot.joints):
             model.action_dim = len(robot.joints)
+    if config.operation_mode == joshua_pb2.DATA_COLLECTION:
+        from joshua.data.settings import apply_data_store_defaults
+
+        apply_data_store_defaults(config)
     return config
 
 
@@ -138,6 +142,10 @@ def validate(config: SystemConfig) -> SystemConfig:
     if config.operation_mode == joshua_pb2.AI_INFERENCE:
         _require(config.ai.HasField("model"), "ai.model is required for AI_INFERENCE")
         _validate_model(config.ai.model, config.robot)
+    if config.operation_mode == joshua_pb2.DATA_COLLECTION:
+        from joshua.data.settings import validate_data_store
+
+        validate_data_store(config)
     return config
 
 

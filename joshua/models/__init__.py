@@ -6,8 +6,10 @@ libraries only inside methods, so `import joshua.models` stays cheap.
 
 from joshua.models.base import ModelBase, ModelConfig
 from joshua.models.observation import Observation
+from joshua.models.ppo_policy import PPOPolicyModel  # registers PPO_POLICY (numpy inference)
 from joshua.models.random_noise import RandomNoiseModel
 from joshua.models.registry import ModelRegistry, ModelType, build_model
+from joshua.models.smolvla import SmolVLAModel  # registers SMOL_VLA; torch/lerobot load on first use
 
 __all__ = [
     "ModelBase",
@@ -15,6 +17,8 @@ __all__ = [
     "ModelRegistry",
     "ModelType",
     "Observation",
+    "PPOPolicyModel",
     "RandomNoiseModel",
+    "SmolVLAModel",
     "build_model",
 ]

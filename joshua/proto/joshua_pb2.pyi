@@ -129,7 +129,7 @@ class RandomNoiseParams(_message.Message):
     def __init__(self, noise_lower_bound: _Optional[float] = ..., noise_upper_bound: _Optional[float] = ...) -> None: ...
 
 class SmolVLAParams(_message.Message):
-    __slots__ = ("camera_map", "num_steps", "compile", "dtype")
+    __slots__ = ("camera_map", "num_steps", "compile", "dtype", "sampler", "eager", "robot_type")
     class CameraMapEntry(_message.Message):
         __slots__ = ("key", "value")
         KEY_FIELD_NUMBER: _ClassVar[int]
@@ -141,11 +141,17 @@ class SmolVLAParams(_message.Message):
     NUM_STEPS_FIELD_NUMBER: _ClassVar[int]
     COMPILE_FIELD_NUMBER: _ClassVar[int]
     DTYPE_FIELD_NUMBER: _ClassVar[int]
+    SAMPLER_FIELD_NUMBER: _ClassVar[int]
+    EAGER_FIELD_NUMBER: _ClassVar[int]
+    ROBOT_TYPE_FIELD_NUMBER: _ClassVar[int]
     camera_map: _containers.ScalarMap[str, str]
     num_steps: int
     compile: bool
     dtype: str
-    def __init__(self, camera_map: _Optional[_Mapping[str, str]] = ..., num_steps: _Optional[int] = ..., compile: _Optional[bool] = ..., dtype: _Optional[str] = ...) -> None: ...
+    sampler: str
+    eager: bool
+    robot_type: str
+    def __init__(self, camera_map: _Optional[_Mapping[str, str]] = ..., num_steps: _Optional[int] = ..., compile: _Optional[bool] = ..., dtype: _Optional[str] = ..., sampler: _Optional[str] = ..., eager: _Optional[bool] = ..., robot_type: _Optional[str] = ...) -> None: ...
 
 class PPOPolicyParams(_message.Message):
     __slots__ = ("deterministic",)
@@ -214,7 +220,7 @@ class TermConfig(_message.Message):
     def __init__(self, name: _Optional[str] = ..., weight: _Optional[float] = ..., params: _Optional[_Union[_struct_pb2.Struct, _Mapping]] = ...) -> None: ...
 
 class TaskConfig(_message.Message):
-    __slots__ = ("name", "mjcf", "observations", "rewards", "terminations", "resets", "control_dt", "physics_substeps", "episode_length", "solver")
+    __slots__ = ("name", "mjcf", "observations", "rewards", "terminations", "resets", "control_dt", "physics_substeps", "episode_length", "solver", "auto_reset", "params")
     NAME_FIELD_NUMBER: _ClassVar[int]
     MJCF_FIELD_NUMBER: _ClassVar[int]
     OBSERVATIONS_FIELD_NUMBER: _ClassVar[int]
@@ -225,6 +231,8 @@ class TaskConfig(_message.Message):
     PHYSICS_SUBSTEPS_FIELD_NUMBER: _ClassVar[int]
     EPISODE_LENGTH_FIELD_NUMBER: _ClassVar[int]
     SOLVER_FIELD_NUMBER: _ClassVar[int]
+    AUTO_RESET_FIELD_NUMBER: _ClassVar[int]
+    PARAMS_FIELD_NUMBER: _ClassVar[int]
     name: str
     mjcf: str
     observations: _containers.RepeatedCompositeFieldContainer[TermConfig]
@@ -235,10 +243,12 @@ class TaskConfig(_message.Message):
     physics_substeps: int
     episode_length: int
     solver: _struct_pb2.Struct
-    def __init__(self, name: _Optional[str] = ..., mjcf: _Optional[str] = ..., observations: _Optional[_Iterable[_Union[TermConfig, _Mapping]]] = ..., rewards: _Optional[_Iterable[_Union[TermConfig, _Mapping]]] = ..., terminations: _Optional[_Iterable[_Union[TermConfig, _Mapping]]] = ..., resets: _Optional[_Iterable[_Union[TermConfig, _Mapping]]] = ..., control_dt: _Optional[float] = ..., physics_substeps: _Optional[int] = ..., episode_length: _Optional[int] = ..., solver: _Optional[_Union[_struct_pb2.Struct, _Mapping]] = ...) -> None: ...
+    auto_reset: str
+    params: _struct_pb2.Struct
+    def __init__(self, name: _Optional[str] = ..., mjcf: _Optional[str] = ..., observations: _Optional[_Iterable[_Union[TermConfig, _Mapping]]] = ..., rewards: _Optional[_Iterable[_Union[TermConfig, _Mapping]]] = ..., terminations: _Optional[_Iterable[_Union[TermConfig, _Mapping]]] = ..., resets: _Optional[_Iterable[_Union[TermConfig, _Mapping]]] = ..., control_dt: _Optional[float] = ..., physics_substeps: _Optional[int] = ..., episode_length: _Optional[int] = ..., solver: _Optional[_Union[_struct_pb2.Struct, _Mapping]] = ..., auto_reset: _Optional[str] = ..., params: _Optional[_Union[_struct_pb2.Struct, _Mapping]] = ...) -> None: ...
 
 class PPOConfig(_message.Message):
-    __slots__ = ("num_envs", "total_timesteps", "num_steps", "learning_rate", "anneal_lr", "gamma", "gae_lambda", "update_epochs", "num_minibatches", "clip_coef", "clip_vloss", "ent_coef", "vf_coef", "max_grad_norm", "norm_adv", "normalize_observations", "reward_scale", "hidden_sizes", "activation", "target_kl")
+    __slots__ = ("num_envs", "total_timesteps", "num_steps", "learning_rate", "anneal_lr", "gamma", "gae_lambda", "update_epochs", "num_minibatches", "clip_coef", "clip_vloss", "ent_coef", "vf_coef", "max_grad_norm", "norm_adv", "normalize_observations", "reward_scale", "hidden_sizes", "activation", "target_kl", "init_log_std", "shared_backbone", "eval_envs")
     NUM_ENVS_FIELD_NUMBER: _ClassVar[int]
     TOTAL_TIMESTEPS_FIELD_NUMBER: _ClassVar[int]
     NUM_STEPS_FIELD_NUMBER: _ClassVar[int]
@@ -259,6 +269,9 @@ class PPOConfig(_message.Message):
     HIDDEN_SIZES_FIELD_NUMBER: _ClassVar[int]
     ACTIVATION_FIELD_NUMBER: _ClassVar[int]
     TARGET_KL_FIELD_NUMBER: _ClassVar[int]
+    INIT_LOG_STD_FIELD_NUMBER: _ClassVar[int]
+    SHARED_BACKBONE_FIELD_NUMBER: _ClassVar[int]
+    EVAL_ENVS_FIELD_NUMBER: _ClassVar[int]
     num_envs: int
     total_timesteps: int
     num_steps: int
@@ -279,7 +292,10 @@ class PPOConfig(_message.Message):
     hidden_sizes: _containers.RepeatedScalarFieldContainer[int]
     activation: str
     target_kl: float
-    def __init__(self, num_envs: _Optional[int] = ..., total_timesteps: _Optional[int] = ..., num_steps: _Optional[int] = ..., learning_rate: _Optional[float] = ..., anneal_lr: _Optional[bool] = ..., gamma: _Optional[float] = ..., gae_lambda: _Optional[float] = ..., update_epochs: _Optional[int] = ..., num_minibatches: _Optional[int] = ..., clip_coef: _Optional[float] = ..., clip_vloss: _Optional[bool] = ..., ent_coef: _Optional[float] = ..., vf_coef: _Optional[float] = ..., max_grad_norm: _Optional[float] = ..., norm_adv: _Optional[bool] = ..., normalize_observations: _Optional[bool] = ..., reward_scale: _Optional[float] = ..., hidden_sizes: _Optional[_Iterable[int]] = ..., activation: _Optional[str] = ..., target_kl: _Optional[float] = ...) -> None: ...
+    init_log_std: float
+    shared_backbone: bool
+    eval_envs: int
+    def __init__(self, num_envs: _Optional[int] = ..., total_timesteps: _Optional[int] = ..., num_steps: _Optional[int] = ..., learning_rate: _Optional[float] = ..., anneal_lr: _Optional[bool] = ..., gamma: _Optional[float] = ..., gae_lambda: _Optional[float] = ..., update_epochs: _Optional[int] = ..., num_minibatches: _Optional[int] = ..., clip_coef: _Optional[float] = ..., clip_vloss: _Optional[bool] = ..., ent_coef: _Optional[float] = ..., vf_coef: _Optional[float] = ..., max_grad_norm: _Optional[float] = ..., norm_adv: _Optional[bool] = ..., normalize_observations: _Optional[bool] = ..., reward_scale: _Optional[float] = ..., hidden_sizes: _Optional[_Iterable[int]] = ..., activation: _Optional[str] = ..., target_kl: _Optional[float] = ..., init_log_std: _Optional[float] = ..., shared_backbone: _Optional[bool] = ..., eval_envs: _Optional[int] = ...) -> None: ...
 
 class TrainingConfig(_message.Message):
     __slots__ = ("backend", "task", "ppo", "seed", "output_dir", "resume", "save_interval", "log_interval", "video_interval", "viewer", "extra")
@@ -329,7 +345,7 @@ class TrackingConfig(_message.Message):
     def __init__(self, backend: _Optional[str] = ..., uri: _Optional[str] = ..., experiment: _Optional[str] = ..., run_name: _Optional[str] = ..., tags: _Optional[_Mapping[str, str]] = ...) -> None: ...
 
 class DataStoreConfig(_message.Message):
-    __slots__ = ("base_path", "format", "episode_index", "metadata", "storage", "repo_id", "fps")
+    __slots__ = ("base_path", "format", "episode_index", "metadata", "storage", "repo_id", "fps", "episode_time_s", "num_episodes", "reset_time_s", "auto_start", "control_topic", "teleop", "video_codec", "use_images", "max_input_age_ms", "upload_retries")
     class Format(int, metaclass=_enum_type_wrapper.EnumTypeWrapper):
         __slots__ = ()
         FORMAT_UNSPECIFIED: _ClassVar[DataStoreConfig.Format]
@@ -382,6 +398,16 @@ class DataStoreConfig(_message.Message):
     STORAGE_FIELD_NUMBER: _ClassVar[int]
     REPO_ID_FIELD_NUMBER: _ClassVar[int]
     FPS_FIELD_NUMBER: _ClassVar[int]
+    EPISODE_TIME_S_FIELD_NUMBER: _ClassVar[int]
+    NUM_EPISODES_FIELD_NUMBER: _ClassVar[int]
+    RESET_TIME_S_FIELD_NUMBER: _ClassVar[int]
+    AUTO_START_FIELD_NUMBER: _ClassVar[int]
+    CONTROL_TOPIC_FIELD_NUMBER: _ClassVar[int]
+    TELEOP_FIELD_NUMBER: _ClassVar[int]
+    VIDEO_CODEC_FIELD_NUMBER: _ClassVar[int]
+    USE_IMAGES_FIELD_NUMBER: _ClassVar[int]
+    MAX_INPUT_AGE_MS_FIELD_NUMBER: _ClassVar[int]
+    UPLOAD_RETRIES_FIELD_NUMBER: _ClassVar[int]
     base_path: str
     format: DataStoreConfig.Format
     episode_index: bool
@@ -389,7 +415,17 @@ class DataStoreConfig(_message.Message):
     storage: DataStoreConfig.Storage
     repo_id: str
     fps: float
-    def __init__(self, base_path: _Optional[str] = ..., format: _Optional[_Union[DataStoreConfig.Format, str]] = ..., episode_index: _Optional[bool] = ..., metadata: _Optional[_Mapping[str, str]] = ..., storage: _Optional[_Union[DataStoreConfig.Storage, _Mapping]] = ..., repo_id: _Optional[str] = ..., fps: _Optional[float] = ...) -> None: ...
+    episode_time_s: float
+    num_episodes: int
+    reset_time_s: float
+    auto_start: bool
+    control_topic: str
+    teleop: str
+    video_codec: str
+    use_images: bool
+    max_input_age_ms: float
+    upload_retries: int
+    def __init__(self, base_path: _Optional[str] = ..., format: _Optional[_Union[DataStoreConfig.Format, str]] = ..., episode_index: _Optional[bool] = ..., metadata: _Optional[_Mapping[str, str]] = ..., storage: _Optional[_Union[DataStoreConfig.Storage, _Mapping]] = ..., repo_id: _Optional[str] = ..., fps: _Optional[float] = ..., episode_time_s: _Optional[float] = ..., num_episodes: _Optional[int] = ..., reset_time_s: _Optional[float] = ..., auto_start: _Optional[bool] = ..., control_topic: _Optional[str] = ..., teleop: _Optional[str] = ..., video_codec: _Optional[str] = ..., use_images: _Optional[bool] = ..., max_input_age_ms: _Optional[float] = ..., upload_retries: _Optional[int] = ...) -> None: ...
 
 class AIConfig(_message.Message):
     __slots__ = ("model", "training", "data_store", "tracking")

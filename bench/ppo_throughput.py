@@ -1,0 +1,428 @@
+"""PPO throughput and learning bench: our MJX PPO against Brax's, on the same ant, in one process.
+
+Measures, in this order, writing `ppo_throughput.json` after every part (so a run cut short still
+reports what it finished) and curve PNGs at the end:
+  (a) the ceiling: raw env stepping of ant (2048 envs, random actions), ours and Brax's env;
+  (b) our PPO training env-steps/s and deterministic eval return (joshua.train.trainer);
+  (c) Brax PPO (`brax.training.agents.ppo`, backend="mjx" ant) env-steps/s and eval return, with
+      the same hyperparameters and the same number of env steps as (b);
+  (d) learning runs: reach success rate and what pick_place reaches, as far as the budget allows.
+
+    python bench/ppo_throughput.py --out outputs/bench_ppo            # GPU: full run
+    python bench/ppo_throughput.py --smoke --out /tmp/bench_smoke     # CPU: tiny, checks the code
+
+Brax 0.14 calls `jax.device_put_replicated` / `device_put_sharded`, which JAX 0.12 removed; a
+shim that stacks leaves along a new leading device axis stands in for them when missing.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import os
+import platform
+import statistics
+import sys
+import time
+from functools import partial
+from pathlib import Path
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+log = logging.getLogger("bench.ppo")
+
+# The shared hyperparameters: Brax's published ant settings (brax README / training notebook:
+# discount 0.97, reward scaling 10, lr 3e-4, entropy 1e-2, unroll 5, 32 minibatches, 4 epochs,
+# observation normalisation), at 2048 envs with 256-256 policy and value networks. Per update
+# both collect 2048 × 80 = 163,840 env steps and take 4 × 32 Adam steps on minibatches of 5,120.
+SHARED = {
+    "num_envs": 2048,
+    "learning_rate": 3e-4,
+    "gamma": 0.97,
+    "gae_lambda": 0.95,
+    "clip": 0.3,
+    "entropy": 1e-2,
+    "reward_scale": 10.0,
+    "epochs": 4,
+    "minibatches": 32,
+    "hidden": [256, 256],
+    "brax_unroll": 5,
+    "brax_batch_size": 1024,   # 1024 × 32 minibatches × 5 = 163,840 = 2048 envs × 80 steps
+    "our_unroll": 80,
+}
+
+
+def shim_jax() -> None:
+    if not hasattr(jax, "device_put_replicated"):
+        def device_put_replicated(x: Any, devices: list) -> Any:
+            return jax.tree.map(lambda a: jnp.stack([jnp.asarray(a)] * len(devices)), x)
+
+        jax.device_put_replicated = device_put_replicated
+    if not hasattr(jax, "device_put_sharded"):
+        def device_put_sharded(shards: list, devices: list) -> Any:
+            return jax.tree.map(lambda *a: jnp.stack([jnp.asarray(x) for x in a]), *shards)
+
+        jax.device_put_sharded = device_put_sharded
+
+
+def device_name() -> str:
+    d = jax.devices()[0]
+    return f"{d.platform}:{getattr(d, 'device_kind', '?')} x{jax.device_count()}"
+
+
+# ---------------------------------------------------------------------------------------------
+# (a) ceiling
+# ---------------------------------------------------------------------------------------------
+def stepping_rate(step_fn, state, action_size: int, num_envs: int, steps: int, reps: int) -> float:
+    """Env steps/s of `lax.scan` over `steps` vmapped steps with uniform random actions."""
+
+    @jax.jit
+    def run(state, key):
+        def one(carry, k):
+            s = carry
+            a = jax.random.uniform(k, (num_envs, action_size), minval=-1, maxval=1)
+            return step_fn(s, a), ()
+
+        state, _ = jax.lax.scan(one, state, jax.random.split(key, steps))
+        return state
+
+    # Two warm-up calls: the first state (from reset) may differ in weak types from a stepped
+    # one, which retraces once; neither compile is timed.
+    for k in (0, 1):
+        state = jax.block_until_ready(run(state, jax.random.PRNGKey(100 + k)))
+    times = []
+    for r in range(reps):
+        t = time.perf_counter()
+        state = jax.block_until_ready(run(state, jax.random.PRNGKey(2 + r)))
+        times.append(time.perf_counter() - t)
+    return num_envs * steps / statistics.median(times)
+
+
+def ceiling(num_envs: int, steps: int, reps: int) -> dict[str, float]:
+    """Raw stepping of our ant env (substep loop rolled and unrolled) and of Brax's ant env."""
+    from joshua.config.compose import compose_system_config
+    from joshua.envs import make_env
+
+    out: dict[str, Any] = {}
+    for unroll in (False, True):
+        task = compose_system_config("train", ["task=ant", f"+ai.training.task.solver.unroll_substeps={unroll}"])
+        env = make_env(task.ai.training.task)
+        state = jax.jit(jax.vmap(env.reset))(jax.random.split(jax.random.PRNGKey(0), num_envs))
+        rate = stepping_rate(jax.vmap(env.step), state, env.action_size, num_envs, steps, reps)
+        out[f"ours_env_steps_per_s_unroll_{str(unroll).lower()}"] = rate
+    out["unroll_substeps"] = out["ours_env_steps_per_s_unroll_true"] > out["ours_env_steps_per_s_unroll_false"]
+    out["ours_env_steps_per_s"] = max(out["ours_env_steps_per_s_unroll_true"], out["ours_env_steps_per_s_unroll_false"])
+    try:
+        from brax import envs
+
+        benv = envs.get_environment("ant", backend="mjx")
+        bstate = jax.jit(jax.vmap(benv.reset))(jax.random.split(jax.random.PRNGKey(0), num_envs))
+        out["brax_env_steps_per_s"] = stepping_rate(jax.vmap(benv.step), bstate, benv.action_size,
+                                                    num_envs, steps, reps)
+    except Exception as err:  # noqa: BLE001 - the bench reports what it could not measure
+        out["brax_env_error"] = repr(err)
+    return out
+
+
+# ---------------------------------------------------------------------------------------------
+# (b) ours
+# ---------------------------------------------------------------------------------------------
+def ours_overrides(task: str, num_envs: int, unroll: int, total: int, log_interval: int, eval_envs: int,
+                   budget_s: float, out_dir: Path, shared: bool) -> list[str]:
+    ov = [
+        f"task={task}",
+        f"backend.num_envs={num_envs}",
+        f"backend.num_steps={unroll}",
+        f"backend.total_timesteps={total}",
+        f"backend.eval_envs={eval_envs}",
+        f"ai.training.log_interval={log_interval}",
+        "ai.training.save_interval=0",
+        f"ai.training.output_dir={out_dir}",
+        f"+ai.training.extra={{max_seconds: {budget_s}}}",
+    ]
+    if shared:
+        ov += [
+            f"backend.learning_rate={SHARED['learning_rate']}",
+            f"backend.gamma={SHARED['gamma']}",
+            f"backend.gae_lambda={SHARED['gae_lambda']}",
+            f"backend.clip_coef={SHARED['clip']}",
+            f"backend.ent_coef={SHARED['entropy']}",
+            f"backend.reward_scale={SHARED['reward_scale']}",
+            f"backend.update_epochs={SHARED['epochs']}",
+            f"backend.num_minibatches={SHARED['minibatches']}",
+            "backend.max_grad_norm=0",
+            "backend.init_log_std=-0.37",   # ≈ Brax's initial scale softplus(0) + 0.001
+        ]
+    return ov
+
+
+def run_ours(overrides: list[str]) -> dict[str, Any]:
+    from joshua.config.compose import compose_system_config
+    from joshua.train.trainer import run_training
+
+    config = compose_system_config("train", overrides)
+    t = time.perf_counter()
+    result = run_training(config)
+    wall = time.perf_counter() - t
+    steady = [h["sps"] for h in result.history[1:]] or [h["sps"] for h in result.history]
+    return {
+        "env_steps": result.env_steps,
+        "wall_s": wall,
+        "train_sps_steady_median": statistics.median(steady) if steady else float("nan"),
+        "history": result.history,
+    }
+
+
+# ---------------------------------------------------------------------------------------------
+# (c) Brax
+# ---------------------------------------------------------------------------------------------
+class _Budget(Exception):
+    pass
+
+
+def run_brax(num_timesteps: int, num_evals: int, budget_s: float, num_envs: int, batch_size: int,
+             minibatches: int, unroll: int, eval_envs: int, on_progress=None) -> dict[str, Any]:
+    shim_jax()
+    from brax import envs
+    from brax.training.agents.ppo import networks as ppo_networks
+    from brax.training.agents.ppo import train as ppo
+
+    env = envs.get_environment("ant", backend="mjx")
+    history: list[dict[str, float]] = []
+    t0 = time.perf_counter()
+
+    def progress(step: int, metrics: dict) -> None:
+        row = {k: float(np.asarray(v)) for k, v in metrics.items() if np.asarray(v).size == 1}
+        row["env_steps"] = float(step)
+        row["wall_s"] = time.perf_counter() - t0
+        history.append(row)
+        log.info("brax %d steps: eval %.1f sps %.0f", step, row.get("eval/episode_reward", float("nan")),
+                 row.get("training/sps", float("nan")))
+        if on_progress is not None:
+            on_progress({"history": history, "partial": True})
+        if time.perf_counter() - t0 > budget_s:
+            raise _Budget
+
+    stopped = False
+    try:
+        ppo.train(
+            environment=env,
+            num_timesteps=num_timesteps,
+            num_evals=num_evals,
+            reward_scaling=SHARED["reward_scale"],
+            episode_length=1000,
+            normalize_observations=True,
+            action_repeat=1,
+            unroll_length=unroll,
+            num_minibatches=minibatches,
+            num_updates_per_batch=SHARED["epochs"],
+            discounting=SHARED["gamma"],
+            gae_lambda=SHARED["gae_lambda"],
+            clipping_epsilon=SHARED["clip"],
+            learning_rate=SHARED["learning_rate"],
+            entropy_cost=SHARED["entropy"],
+            num_envs=num_envs,
+            batch_size=batch_size,
+            num_eval_envs=eval_envs,
+            deterministic_eval=True,
+            seed=0,
+            network_factory=partial(ppo_networks.make_ppo_networks,
+                                    policy_hidden_layer_sizes=tuple(SHARED["hidden"]),
+                                    value_hidden_layer_sizes=tuple(SHARED["hidden"])),
+            progress_fn=progress,
+        )
+    except _Budget:
+        stopped = True
+    sps = [h["training/sps"] for h in history if "training/sps" in h]
+    return {"history": history, "stopped_by_budget": stopped,
+            "train_sps_median": statistics.median(sps) if sps else float("nan"),
+            "env_steps": history[-1]["env_steps"] if history else 0}
+
+
+# ---------------------------------------------------------------------------------------------
+# plots
+# ---------------------------------------------------------------------------------------------
+def plot(results: dict[str, Any], out: Path) -> list[str]:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    written = []
+    ours, brax = results.get("ours_ant", {}), results.get("brax_ant", {})
+    if ours or brax:
+        fig, ax = plt.subplots(figsize=(6, 4))
+        if ours:
+            h = [r for r in ours["history"] if "eval/episode_return" in r]
+            ax.plot([r["env_steps"] / 1e6 for r in h], [r["eval/episode_return"] for r in h], "o-", label="ours (eval)")
+        if brax:
+            h = [r for r in brax["history"] if "eval/episode_reward" in r]
+            ax.plot([r["env_steps"] / 1e6 for r in h], [r["eval/episode_reward"] for r in h], "s-", label="Brax PPO (eval)")
+        ax.set_xlabel("env steps (M)")
+        ax.set_ylabel("ant eval return (1000-step episode)")
+        ax.set_title(f"ant, 2048 envs, 256-256 — {results['device']}")
+        ax.grid(alpha=0.3)
+        ax.legend()
+        fig.tight_layout()
+        path = out / "ppo_ant_curve.png"
+        fig.savefig(path, dpi=110)
+        written.append(str(path))
+    for task, metric in (("reach", "success"), ("pick_place", "success")):
+        run = results.get(f"ours_{task}")
+        if not run:
+            continue
+        h = run["history"]
+        fig, ax1 = plt.subplots(figsize=(6, 4))
+        xs = [r["env_steps"] / 1e6 for r in h]
+        ax1.plot(xs, [r["episode_return"] for r in h], "b-", label="episode return")
+        ax1.set_xlabel("env steps (M)")
+        ax1.set_ylabel("episode return", color="b")
+        ax2 = ax1.twinx()
+        ax2.plot(xs, [r.get(metric, float("nan")) for r in h], "g-", label="success rate")
+        if any("eval/success_rate" in r for r in h):
+            he = [r for r in h if "eval/success_rate" in r]
+            ax2.plot([r["env_steps"] / 1e6 for r in he], [r["eval/success_rate"] for r in he], "go", label="eval success")
+        ax2.set_ylabel("success rate", color="g")
+        ax2.set_ylim(0, 1.05)
+        ax1.set_title(f"{task} — {results['device']}")
+        fig.tight_layout()
+        path = out / f"ppo_{task}_curve.png"
+        fig.savefig(path, dpi=110)
+        written.append(str(path))
+    return written
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--out", default="outputs/bench_ppo")
+    parser.add_argument("--runs", default="/tmp/bench_ppo_runs", help="run dirs (checkpoints) go here, not in --out")
+    parser.add_argument("--smoke", action="store_true", help="tiny sizes (CPU check of the code path)")
+    parser.add_argument("--ant-budget", type=float, default=170.0, help="seconds for each PPO ant run")
+    parser.add_argument("--ant-steps", type=int, default=50_000_000)
+    parser.add_argument("--task-budget", type=float, default=70.0, help="seconds for reach / pick_place")
+    parser.add_argument("--evals", type=int, default=6, help="evaluations per ant run (Brax's num_evals)")
+    parser.add_argument("--ceiling-steps", type=int, default=100)
+    parser.add_argument("--skip", default="", help="comma list of parts to skip: ceiling,ours,brax,reach,pick_place")
+    args = parser.parse_args(argv)
+    logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s: %(message)s")
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    runs = Path(args.runs)
+    skip = set(filter(None, args.skip.split(",")))
+    smoke = args.smoke
+    n_envs = 16 if smoke else SHARED["num_envs"]
+    results: dict[str, Any] = {
+        "device": device_name(),
+        "date_utc": time.strftime("%Y-%m-%d %H:%M:%S", time.gmtime()),
+        "jax": jax.__version__,
+        "python": platform.python_version(),
+        "shared_hyperparameters": SHARED,
+        "command": " ".join([sys.executable, *sys.argv]),
+    }
+    json_path = out / "ppo_throughput.json"
+
+    def dump(with_plots: bool = False) -> None:
+        if with_plots:
+            try:
+                results["plots"] = plot(results, out)
+            except Exception as err:  # noqa: BLE001 - a plot must not lose the numbers
+                log.warning("plot failed: %r", err)
+        json_path.write_text(json.dumps(results, indent=1, default=float))
+
+    if "ceiling" not in skip:
+        log.info("(a) ceiling")
+        results["ceiling"] = ceiling(n_envs, 20 if smoke else args.ceiling_steps, 1 if smoke else 3)
+        log.info("ceiling: %s", results["ceiling"])
+        dump()
+    # Brax's step count per update: batch × minibatches × unroll.
+    unroll = SHARED["our_unroll"] if not smoke else 10
+    minibatches = SHARED["minibatches"] if not smoke else 4
+    brax_batch = SHARED["brax_batch_size"] if not smoke else 16 * 10 // (5 * 4) * 1
+    per_update = n_envs * unroll
+    log_interval = max(1, round(args.ant_steps / per_update / (args.evals - 1)))  # evals as Brax's num_evals
+    if smoke:
+        log_interval = 1
+    if "ours" not in skip:
+        log.info("(b) ours, ant")
+        ov = ours_overrides("ant", n_envs, unroll, 2 * per_update if smoke else args.ant_steps, log_interval,
+                            8 if smoke else 128, args.ant_budget, runs / "ours_ant", shared=True)
+        if smoke:
+            ov += [f"backend.num_minibatches={minibatches}", "ai.training.task.episode_length=20"]
+        # the substep loop form the ceiling measured faster (same physics either way)
+        unroll_best = bool(results.get("ceiling", {}).get("unroll_substeps", False))
+        ov += [f"+ai.training.task.solver.unroll_substeps={unroll_best}"]
+        results["ours_ant"] = run_ours(ov)
+        dump(with_plots=True)
+    if "brax" not in skip:
+        log.info("(c) Brax, ant")
+        steps = int(results.get("ours_ant", {}).get("env_steps", 0) or args.ant_steps)
+        try:
+            results["brax_ant"] = run_brax(
+                steps, 3 if smoke else args.evals, args.ant_budget, n_envs, brax_batch, minibatches,
+                5, 8 if smoke else 128, on_progress=lambda part: (results.__setitem__("brax_ant", part), dump()),
+            )
+        except Exception as err:  # noqa: BLE001
+            log.exception("brax failed")
+            results["brax_ant"] = {"error": repr(err), "history": []}
+        results["summary"] = summarize(results)
+        dump(with_plots=True)
+    for task in ("reach", "pick_place"):
+        if task in skip:
+            continue
+        log.info("(d) ours, %s", task)
+        envs = 16 if smoke else 2048
+        t_unroll = 8 if smoke else 32
+        ov = ours_overrides(task, envs, t_unroll, 2 * envs * t_unroll if smoke else 200_000_000,
+                            1 if smoke else 10, 8 if smoke else 128, args.task_budget, runs / f"ours_{task}",
+                            shared=False)
+        ov += [f"backend.num_minibatches={4 if smoke else 32}"]
+        try:
+            results[f"ours_{task}"] = run_ours(ov)
+        except Exception as err:  # noqa: BLE001
+            log.exception("%s failed", task)
+            results[f"ours_{task}"] = {"error": repr(err), "history": []}
+        results["summary"] = summarize(results)
+        dump(with_plots=True)
+    summary = summarize(results)
+    results["summary"] = summary
+    dump(with_plots=True)
+    print(json.dumps(summary, indent=1, default=float))
+    return 0
+
+
+def summarize(r: dict[str, Any]) -> dict[str, Any]:
+    s: dict[str, Any] = {"device": r["device"], "date_utc": r["date_utc"]}
+    ceil = r.get("ceiling", {}).get("ours_env_steps_per_s")
+    ours = r.get("ours_ant", {})
+    brax = r.get("brax_ant", {})
+    o_sps, b_sps = ours.get("train_sps_steady_median"), brax.get("train_sps_median")
+    s.update(ceiling_sps=ceil, brax_env_ceiling_sps=r.get("ceiling", {}).get("brax_env_steps_per_s"),
+             ours_train_sps=o_sps, brax_train_sps=b_sps)
+    if o_sps and b_sps:
+        s["speed_ratio_ours_over_brax"] = o_sps / b_sps
+    if o_sps and ceil:
+        s["ours_fraction_of_ceiling"] = o_sps / ceil
+    oe = [h for h in ours.get("history", []) if "eval/episode_return" in h]
+    be = [h for h in brax.get("history", []) if "eval/episode_reward" in h]
+    if oe:
+        s["ours_final_eval"] = {"env_steps": oe[-1]["env_steps"], "return": oe[-1]["eval/episode_return"]}
+    if be:
+        s["brax_final_eval"] = {"env_steps": be[-1]["env_steps"], "return": be[-1]["eval/episode_reward"]}
+    for task in ("reach", "pick_place"):
+        h = r.get(f"ours_{task}", {}).get("history", [])
+        if h:
+            s[task] = {"env_steps": h[-1]["env_steps"], "train_success": h[-1].get("success"),
+                       "eval_success": h[-1].get("eval/success_rate"), "eval_return": h[-1].get("eval/episode_return"),
+                       "sps": statistics.median([x["sps"] for x in h[1:]] or [h[-1]["sps"]])}
+    return s
+
+
+if __name__ == "__main__":
+    os.environ.setdefault("MUJOCO_GL", "egl")
+    sys.exit(main())

@@ -1,0 +1,37 @@
+# Entry config of record.py: record teleoperated episodes into a dataset (proto DataStoreConfig).
+# Every key below `hydra` mirrors a SystemConfig field; see docs/data_collection.md.
+#   python record.py                                   # sim arm + scripted teleop → LeRobot dataset
+#   python record.py data_store=parquet ai.data_store.num_episodes=5
+#   python record.py run.with_sim=false ai.data_store.teleop='' ai.data_store.auto_start=false   # real robot
+defaults:
+  - robot: sim_arm
+  - data_store: lerobot   # each option is `# @package ai.data_store`, so `data_store=parquet` works
+  - _self_
+
+operation_mode: DATA_COLLECTION
+
+ai:
+  data_store:
+    # the recording session (storage and format come from the data_store group)
+    teleop: scripted        # scripted | keyboard | '' (an external teleoperator publishes commands)
+    auto_start: true        # false: wait for "start" (topic, service or SPACE)
+    episode_time_s: 10      # save each episode after this long; 0 = only on "save"
+    reset_time_s: 1         # pause between automatic episodes
+    num_episodes: 2         # stop after this many saved episodes; 0 = until "stop"
+    control_topic: /recorder/control
+    max_input_age_ms: 250   # an input older than this at a frame tick drops the frame
+
+run:
+  name: record
+  duration_s: 0      # 0 = until the session stops (num_episodes, "stop", Ctrl-C)
+  with_sim: true     # start the simulated MuJoCo arm beside the recorder
+  log_level: INFO
+
+hydra:
+  job:
+    chdir: false
+  run:
+    dir: outputs/${run.name}/${now:%Y-%m-%d_%H-%M-%S}
+  sweep:
+    dir: outputs/${run.name}/multirun/${now:%Y-%m-%d_%H-%M-%S}
+    subdir: ${hydra.job.num}

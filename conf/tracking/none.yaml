@@ -1,0 +1,2 @@
+# No tracking: nothing is written to any store.
+backend: none

@@ -1,0 +1,40 @@
+# Entry config of train.py: `python train.py task=ant backend=mjx`, `task=reach
+# backend.learning_rate=3e-4`, `resume=<run dir>`, `seed=1`, `viewer=live`; `-m` sweeps these.
+# `task`, `backend`, `seed`, `resume` and `viewer` are command-line aliases (listed in _aliases_),
+# interpolated into ai.training below and dropped before the SystemConfig is compiled.
+defaults:
+  - robot: sim_arm
+  - task: ant          # conf/task/*.yaml, package ai.training.task
+  - backend: mjx       # conf/backend/*.yaml: PPO hyperparameters under `backend`
+  - _self_
+
+_aliases_: [backend, seed, resume, viewer]
+seed: 0
+resume: ""             # a run dir (or checkpoint dir) to continue from
+viewer: none           # none | video (mp4 every video_interval updates + at the end) | live
+
+operation_mode: TRAINING
+
+ai:
+  training:
+    ppo: ${backend}
+    seed: ${seed}
+    resume: ${resume}
+    viewer: ${viewer}
+    output_dir: ""         # "" = the run dir (run.output_dir, the Hydra run dir)
+    save_interval: 50      # updates between checkpoints (and one at the end)
+    log_interval: 5        # updates between progress lines / metrics (the only host sync)
+    video_interval: 0      # updates between videos (0 = only at the end when viewer != none)
+
+run:
+  name: train_${ai.training.task.name}
+  log_level: INFO
+
+hydra:
+  job:
+    chdir: false
+  run:
+    dir: outputs/${run.name}/${now:%Y-%m-%d_%H-%M-%S}
+  sweep:
+    dir: outputs/${run.name}/multirun/${now:%Y-%m-%d_%H-%M-%S}
+    subdir: ${hydra.job.num}

@@ -1,0 +1,419 @@
+"""The DATA_COLLECTION runner: a recording session (episode control, writer thread, uploads) and
+`run_recording(config)`, which wires it to the ROS 2 recorder node and, if asked, the simulated
+robot and a teleoperator.
+
+Threads: the ROS node's frame clock calls `RecordingSession.submit_frame` at the dataset fps; the
+session's writer thread takes frames and commands from one ordered queue and does all disk work,
+so a slow save never stalls sampling (frames wait in the queue; only a full queue drops one). A
+saved episode is durable before the writer starts the next; uploads run in their own thread.
+"""
+
+from __future__ import annotations
+
+import enum
+import logging
+import queue
+import sys
+import threading
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from joshua.config import ConfigError
+from joshua.data.episodes import DatasetSchema, EpisodeInfo, EpisodeWriter, Frame, StorageError
+from joshua.data.storage import RemoteStore, Uploader, check_writable, storage_options
+from joshua.data.writers import make_writer
+from joshua.proto import joshua_pb2
+
+log = logging.getLogger(__name__)
+
+QUEUE_SECONDS = 3.0  # frames the writer may fall behind (e.g. during a save) before one is dropped
+
+
+class Command(enum.StrEnum):
+    START = "start"  # begin an episode (when idle)
+    SAVE = "save"  # stop the episode and save it
+    DISCARD = "discard"  # stop the episode and throw it away
+    RERECORD = "rerecord"  # throw the current (or last unsaved) episode away and record it again
+    STOP = "stop"  # save nothing more: discard an open episode and end the session
+
+    @classmethod
+    def parse(cls, text: str) -> Command:
+        aliases = {"stop_and_save": "save", "quit": "stop", "exit": "stop", "redo": "rerecord", "begin": "start"}
+        word = text.strip().lower()
+        try:
+            return cls(aliases.get(word, word))
+        except ValueError:
+            raise ValueError(f"unknown recorder command {text!r}; allowed: {', '.join(c.value for c in cls)}") from None
+
+
+class State(enum.StrEnum):
+    IDLE = "idle"
+    RECORDING = "recording"
+    RESETTING = "resetting"  # between automatic episodes
+    STOPPED = "stopped"
+
+
+@dataclass
+class SessionStats:
+    episodes_saved: int = 0
+    episodes_discarded: int = 0
+    frames_written: int = 0
+    frames_dropped: int = 0
+    drop_reasons: dict[str, int] = field(default_factory=dict)
+    boundary_waits: list[float] = field(default_factory=list)  # seconds from "save" until the next start is possible
+    errors: list[str] = field(default_factory=list)
+    saved: list[EpisodeInfo] = field(default_factory=list)
+
+    def drop(self, reason: str) -> None:
+        self.frames_dropped += 1
+        self.drop_reasons[reason] = self.drop_reasons.get(reason, 0) + 1
+
+    def summary(self) -> dict[str, object]:
+        waits = self.boundary_waits
+        return {
+            "episodes_saved": self.episodes_saved,
+            "episodes_discarded": self.episodes_discarded,
+            "frames_written": self.frames_written,
+            "frames_dropped": self.frames_dropped,
+            "boundary_wait_max_s": round(max(waits), 3) if waits else 0.0,
+            "boundary_wait_mean_s": round(sum(waits) / len(waits), 3) if waits else 0.0,
+            "errors": len(self.errors),
+        }
+
+
+class RecordingSession:
+    """Episode control around one `EpisodeWriter` (and optionally an `Uploader`).
+
+    Thread-safe entry points: `submit_frame`, `command`, `poll` (automatic episode timing) and the
+    read-only `status`. Everything that touches the disk runs in the writer thread.
+    """
+
+    def __init__(self, writer: EpisodeWriter, store: joshua_pb2.DataStoreConfig, uploader: Uploader | None = None):
+        self.writer = writer
+        self.store = store
+        self.uploader = uploader
+        self.stats = SessionStats()
+        fps = writer.schema.fps
+        # unbounded, so a command is never refused; frames are capped by `_max_queued`
+        self._queue: queue.Queue[Frame | Command | None] = queue.Queue()
+        self._max_queued = max(8, int(QUEUE_SECONDS * fps))
+        self._saves_requested = 0
+        self._saving = 0  # saves queued or running: no frames are taken until they are durable
+        self._lock = threading.Lock()
+        self._state = State.IDLE
+        self._episode_index = 0
+        self._episode_frames = 0  # frames accepted into the current episode
+        self._episode_started = 0.0
+        self._reset_until = 0.0
+        self._thread: threading.Thread | None = None
+        self.done = threading.Event()
+        self.fatal: StorageError | None = None
+
+    # -- control (any thread) ---------------------------------------------------------------------
+
+    def open(self, start: bool | None = None) -> int:
+        """Open the dataset and the writer thread; `start` (default data_store.auto_start) begins episode one."""
+        self._episode_index = self.writer.open()
+        if self.uploader is not None:
+            self.uploader.start()
+            if self.writer.num_episodes:
+                self.uploader.submit(list(range(self.writer.num_episodes)))  # finish what a crash left
+        self._thread = threading.Thread(target=self._run, name="joshua-writer", daemon=True)
+        self._thread.start()
+        if self.store.auto_start if start is None else start:
+            self.command(Command.START)
+        return self._episode_index
+
+    @property
+    def state(self) -> State:
+        return self._state
+
+    def status(self) -> dict[str, object]:
+        with self._lock:
+            elapsed = time.monotonic() - self._episode_started if self._state == State.RECORDING else 0.0
+            return {
+                "state": "saving" if self._saving else self._state.value,
+                "episode": self._episode_index,
+                "frames": self._episode_frames,
+                "elapsed_s": round(elapsed, 2),
+                "dropped": self.stats.frames_dropped,
+                "saved": self.stats.episodes_saved,
+            }
+
+    def command(self, command: Command | str) -> str:
+        """Apply a command; returns a one-line answer (also what the ROS services reply)."""
+        command = Command.parse(command) if isinstance(command, str) else command
+        with self._lock:
+            state = self._state
+            if state == State.STOPPED:
+                return "session stopped"
+            if command == Command.START and state == State.RECORDING:
+                return f"already recording episode {self._episode_index}"
+            if command in (Command.SAVE, Command.DISCARD) and state != State.RECORDING:
+                return f"not recording (state {state.value})"
+            if command in (Command.START, Command.RERECORD):
+                self._state = State.RECORDING
+                self._episode_frames = 0
+                self._episode_started = time.monotonic()
+            elif command in (Command.SAVE, Command.DISCARD):
+                self._state = State.IDLE
+                self._saves_requested += command == Command.SAVE
+                self._saving += command == Command.SAVE
+            elif command == Command.STOP:
+                self._state = State.STOPPED
+            self._queue.put(command)
+        return f"{command.value}: ok"
+
+    def poll(self, now: float | None = None) -> None:
+        """Automatic episodes: save after episode_time_s, restart after reset_time_s, stop after num_episodes."""
+        now = time.monotonic() if now is None else now
+        store = self.store
+        with self._lock:
+            state, started, frames = self._state, self._episode_started, self._episode_frames
+        if state == State.RECORDING and store.episode_time_s and now - started >= store.episode_time_s and frames:
+            self.command(Command.SAVE)
+            if store.num_episodes and self._saves_requested >= store.num_episodes:
+                self.command(Command.STOP)
+            elif store.auto_start:
+                with self._lock:
+                    self._state = State.RESETTING
+                    self._reset_until = now + store.reset_time_s
+        elif state == State.RESETTING and now >= self._reset_until:
+            with self._lock:
+                self._state = State.IDLE
+            self.command(Command.START)
+
+    def submit_frame(self, frame: Frame | None, drop_reason: str = "") -> bool:
+        """Called at every frame tick while recording; `None` with a reason counts a dropped frame."""
+        with self._lock:
+            if self._state != State.RECORDING or self._saving:
+                return False  # idle, or the next episode waits until the last one is durable
+            if frame is None:
+                self.stats.drop(drop_reason or "no data")
+                return False
+            if self._queue.qsize() >= self._max_queued:
+                self.stats.drop("writer behind (queue full)")
+                return False
+            self._queue.put(frame)
+            self._episode_frames += 1
+        return True
+
+    def wait_idle(self, timeout: float = 30.0) -> bool:
+        """Block until the writer thread has processed everything queued so far."""
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            if self._queue.unfinished_tasks == 0:
+                return True
+            time.sleep(0.01)
+        return False
+
+    def close(self, timeout: float = 120.0) -> SessionStats:
+        if self._state != State.STOPPED:
+            self.command(Command.STOP)
+        if self._thread is not None:
+            self._queue.put(None)
+            self._thread.join(timeout)
+        self.writer.close()
+        if self.uploader is not None:
+            self.uploader.submit(list(range(self.writer.num_episodes)))
+            self.uploader.wait(timeout)
+            self.uploader.close(5)
+            self.stats.errors += self.uploader.errors
+        self.done.set()
+        return self.stats
+
+    # -- writer thread ----------------------------------------------------------------------------
+
+    def _run(self) -> None:
+        while True:
+            item = self._queue.get()
+            try:
+                if item is None:
+                    return
+                if self.fatal is None:
+                    self._handle(item)
+            except StorageError as err:
+                self.fatal = err
+                self.stats.errors.append(str(err))
+                log.error("%s", err)
+                with self._lock:
+                    self._state = State.STOPPED
+                self.done.set()
+            except Exception as err:  # a writer bug must not silently hang the session
+                self.fatal = StorageError(f"writer failed: {type(err).__name__}: {err}")
+                self.stats.errors.append(str(self.fatal))
+                log.exception("writer failed")
+                with self._lock:
+                    self._state = State.STOPPED
+                self.done.set()
+            finally:
+                self._queue.task_done()
+
+    def _handle(self, item: Frame | Command) -> None:
+        writer = self.writer
+        if isinstance(item, Frame):
+            if writer.recording:
+                writer.add_frame(item)
+                self.stats.frames_written += 1
+            return
+        if item in (Command.START, Command.RERECORD):
+            if writer.recording:
+                writer.discard_episode()
+                self.stats.episodes_discarded += 1
+                log.info("episode %d discarded; recording it again", self._episode_index)
+            index = writer.begin_episode()
+            with self._lock:
+                self._episode_index = index
+            log.info("recording episode %d", index)
+        elif item == Command.SAVE:
+            try:
+                self._save()
+            finally:
+                with self._lock:  # the episode is durable (or failed): the next one may take frames now
+                    self._saving -= 1
+                    if not self._saving and self._state == State.RECORDING:
+                        self._episode_started = time.monotonic()
+                        self._episode_frames = 0
+        elif item == Command.DISCARD and writer.recording:
+            writer.discard_episode()
+            self.stats.episodes_discarded += 1
+            log.info("episode %d discarded", self._episode_index)
+        elif item == Command.STOP:
+            if writer.recording:
+                writer.discard_episode()
+                self.stats.episodes_discarded += 1
+                log.info("episode %d not saved (session stopped)", self._episode_index)
+            self.done.set()
+
+    def _save(self) -> None:
+        writer = self.writer
+        if not writer.recording:
+            return
+        start = time.perf_counter()
+        if writer.buffer is not None and len(writer.buffer) == 0:
+            writer.discard_episode()
+            log.warning("episode %d had no frames; nothing saved", self._episode_index)
+            return
+        lock = self.uploader.lock if self.uploader is not None else _NO_LOCK
+        with lock:
+            info = writer.end_episode()
+        self.stats.boundary_waits.append(time.perf_counter() - start)
+        self.stats.episodes_saved += 1
+        self.stats.saved.append(info)
+        with self._lock:
+            self._episode_index = info.index + 1
+        log.info("episode %d saved: %d frames in %.2f s", info.index, info.length, info.save_seconds)
+        if self.uploader is not None:
+            self.uploader.submit(list(range(writer.num_episodes)))
+
+
+class _NullLock:
+    def __enter__(self) -> None:
+        return None
+
+    def __exit__(self, *exc: object) -> None:
+        return None
+
+
+_NO_LOCK = _NullLock()
+
+
+# ---------------------------------------------------------------------------------------------
+# Building a session from config
+# ---------------------------------------------------------------------------------------------
+
+
+def dataset_root(config: joshua_pb2.SystemConfig) -> Path:
+    return Path(config.ai.data_store.base_path).expanduser()
+
+
+def build_session(config: joshua_pb2.SystemConfig) -> RecordingSession:
+    """Writer (+ uploader for CLOUD storage) for `config.ai.data_store`; StorageError if unusable."""
+    store = config.ai.data_store
+    schema = DatasetSchema.from_config(config)
+    root = check_writable(dataset_root(config))
+    writer = make_writer(root, schema, store)
+    uploader = None
+    if store.storage.type == joshua_pb2.DataStoreConfig.Storage.CLOUD:
+        remote = RemoteStore(store.storage.url, storage_options(store.storage.options), attempts=store.upload_retries or 5)
+        exclude = getattr(writer, "is_temporary", None)
+        mutable = getattr(writer, "is_mutable", None)
+        uploader = Uploader(root, remote, order=writer.upload_order, exclude=exclude, mutable=mutable)
+    return RecordingSession(writer, store, uploader)
+
+
+class ProgressLine:
+    """One status line (episode, state, frames, elapsed, dropped, saved): live on a terminal, logged otherwise."""
+
+    def __init__(self, session: RecordingSession, interval_s: float = 0.5):
+        self.session = session
+        self.interval_s = interval_s
+        self._live = None
+        self._last_log = 0.0
+
+    def text(self) -> str:
+        s = self.session.status()
+        return (
+            f"episode {s['episode']} | {s['state']:<9} | frames {s['frames']:>5} | {s['elapsed_s']:>6.1f} s | "
+            f"dropped {s['dropped']} | saved {s['saved']}"
+        )
+
+    def __enter__(self) -> ProgressLine:
+        if sys.stderr.isatty():
+            from rich.console import Console
+            from rich.live import Live
+
+            self._live = Live(self.text(), console=Console(stderr=True), refresh_per_second=4, transient=False)
+            self._live.__enter__()
+        return self
+
+    def update(self) -> None:
+        if self._live is not None:
+            self._live.update(self.text())
+        elif time.monotonic() - self._last_log >= 5.0:
+            self._last_log = time.monotonic()
+            log.info("%s", self.text())
+
+    def __exit__(self, *exc: object) -> None:
+        if self._live is not None:
+            self._live.__exit__(None, None, None)
+
+
+def run_recording(config: joshua_pb2.SystemConfig) -> SessionStats:
+    """DATA_COLLECTION entry: open the dataset, start the recorder node (+ sim, + teleop), run until stopped."""
+    from joshua.data.settings import validate_data_store
+
+    validate_data_store(config)
+    try:
+        session = build_session(config)
+        session.open(start=False)  # the node starts episode one once every input has arrived
+    except StorageError as err:
+        raise ConfigError(str(err)) from err
+    from joshua.ros.recorder_node import run_node
+
+    stats = run_node(config, session)
+    _print_summary(config, stats)
+    if session.fatal is not None:
+        raise SystemExit(f"recording stopped: {session.fatal}")
+    return stats
+
+
+def _print_summary(config: joshua_pb2.SystemConfig, stats: SessionStats) -> None:
+    import json
+
+    from rich.console import Console
+    from rich.table import Table
+
+    table = Table(title=f"recording summary: {dataset_root(config)}")
+    table.add_column("metric")
+    table.add_column("value", justify="right")
+    for key, value in stats.summary().items():
+        table.add_row(key, str(value))
+    for reason, count in stats.drop_reasons.items():
+        table.add_row(f"dropped: {reason}", str(count))
+    Console(stderr=True).print(table)
+    if config.run.output_dir:
+        path = Path(config.run.output_dir) / "summary.json"
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_text(json.dumps(stats.summary(), indent=2) + "\n")

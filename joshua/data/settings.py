@@ -1,0 +1,86 @@
+"""Defaults and checks for `ai.data_store` in DATA_COLLECTION runs (called from `joshua.config.finalize`).
+
+Kept beside the writers it describes; every error names the field and what is allowed.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+
+from joshua.config.errors import ConfigError
+from joshua.proto import joshua_pb2
+
+DataStoreConfig = joshua_pb2.DataStoreConfig
+DEFAULT_CONTROL_TOPIC = "/recorder/control"
+DEFAULT_MAX_INPUT_AGE_MS = 250.0
+DEFAULT_UPLOAD_RETRIES = 5
+TELEOPS = ("", "scripted", "keyboard")
+VIDEO_CODECS = ("", "libsvtav1", "h264", "hevc", "libaom-av1", "auto")
+CLOUD_URL = re.compile(r"^[a-z][a-z0-9+.-]*://.+")
+
+
+def apply_data_store_defaults(config: joshua_pb2.SystemConfig) -> None:
+    store = config.ai.data_store
+    if store.fps == 0:
+        cams = [c.fps for c in config.robot.cameras if c.fps > 0]
+        store.fps = max(cams) if cams else 30.0
+    if store.format == DataStoreConfig.FORMAT_UNSPECIFIED:
+        store.format = DataStoreConfig.LEROBOT
+    if store.storage.type == DataStoreConfig.Storage.TYPE_UNSPECIFIED:
+        store.storage.type = DataStoreConfig.Storage.LOCAL
+    if not store.control_topic:
+        store.control_topic = DEFAULT_CONTROL_TOPIC
+    if store.max_input_age_ms == 0:
+        store.max_input_age_ms = DEFAULT_MAX_INPUT_AGE_MS
+    if store.upload_retries == 0:
+        store.upload_retries = DEFAULT_UPLOAD_RETRIES
+    if not store.repo_id and store.format == DataStoreConfig.LEROBOT:
+        store.repo_id = f"local/{(store.base_path.rstrip('/').rsplit('/', 1)[-1] or 'dataset')}"
+
+
+def _require(ok: bool, message: str) -> None:
+    if not ok:
+        raise ConfigError(message)
+
+
+def validate_data_store(config: joshua_pb2.SystemConfig) -> None:
+    store = config.ai.data_store
+    p = "ai.data_store"
+    _require(bool(store.base_path), f"{p}.base_path is required (the local folder the dataset is written to)")
+    formats = [n for n in DataStoreConfig.Format.keys() if n != "FORMAT_UNSPECIFIED"]  # noqa: SIM118 - proto enum
+    _require(
+        store.format in [DataStoreConfig.Format.Value(n) for n in formats],
+        f"{p}.format {store.format} is not a known format; allowed: {', '.join(formats)}",
+    )
+    _require(math.isfinite(store.fps) and store.fps > 0, f"{p}.fps = {store.fps}: must be > 0 (frames per second)")
+    if store.format == DataStoreConfig.LEROBOT:
+        _require(
+            abs(store.fps - round(store.fps)) < 1e-9,
+            f"{p}.fps = {store.fps}: LeRobot datasets need a whole number of frames per second",
+        )
+        _require(
+            store.repo_id.count("/") == 1 and all(store.repo_id.split("/")),
+            f"{p}.repo_id {store.repo_id!r}: expected 'owner/name' (LeRobot's repo id)",
+        )
+    for name in ("episode_time_s", "reset_time_s", "max_input_age_ms"):
+        value = getattr(store, name)
+        _require(math.isfinite(value) and value >= 0, f"{p}.{name} = {value}: must be a finite number >= 0")
+    _require(store.teleop in TELEOPS, f"{p}.teleop {store.teleop!r} is not supported; allowed: {', '.join(repr(t) for t in TELEOPS)}")
+    _require(
+        store.video_codec in VIDEO_CODECS,
+        f"{p}.video_codec {store.video_codec!r} is not supported; allowed: {', '.join(repr(c) for c in VIDEO_CODECS)}",
+    )
+    _require(store.control_topic.startswith("/"), f"{p}.control_topic {store.control_topic!r} must be an absolute topic name")
+    if store.storage.type == DataStoreConfig.Storage.CLOUD:
+        _require(
+            bool(CLOUD_URL.match(store.storage.url)),
+            f"{p}.storage.url {store.storage.url!r}: CLOUD storage needs a URL like s3://bucket/prefix",
+        )
+    elif store.storage.url:
+        raise ConfigError(f"{p}.storage.url is set but storage.type is LOCAL; set type: CLOUD to upload there")
+    robot = config.robot
+    _require(len(robot.joints) > 0, "robot.joints is empty: observation.state and action are one value per joint")
+    _require(bool(robot.command_topic), "robot.command_topic is required: the recorder records it as the action")
+    for i, cam in enumerate(robot.cameras):
+        _require(cam.width > 0 and cam.height > 0, f"robot.cameras[{i}] ({cam.name}): width and height are required to record it")

@@ -1,0 +1,55 @@
+"""Rows → Arrow-backed tables through `datasets`' own writers (shared by hf_datasets and parquet).
+
+`datasets.arrow_writer.ArrowWriter` / `ParquetWriter` stream rows to one file in batches and
+store the `datasets.Features` in the file's schema metadata, so `datasets` reads the episode back
+with typed columns (images as `datasets.Image`, decoded to PIL on access).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import datasets
+import numpy as np
+import pyarrow as pa
+
+from joshua.data.episodes import DatasetSchema
+
+WRITER_BATCH_SIZE = 30  # rows per record batch / row group: ~1 s of frames
+
+
+def features(schema: DatasetSchema) -> datasets.Features:
+    columns: dict[str, Any] = {
+        "episode_index": datasets.Value("int64"),
+        "frame_index": datasets.Value("int64"),
+        "timestamp": datasets.Value("float64"),
+        "stamp": datasets.Value("float64"),
+        "task": datasets.Value("string"),
+        "observation.state": datasets.Sequence(datasets.Value("float32"), length=len(schema.state_names)),
+        "action": datasets.Sequence(datasets.Value("float32"), length=len(schema.action_names)),
+    }
+    for cam in schema.cameras:
+        columns[cam.key] = datasets.Image()
+    return datasets.Features(columns)
+
+
+def open_writer(writer_cls: type, path: Path, schema: DatasetSchema) -> Any:
+    return writer_cls(features=features(schema), path=str(path), writer_batch_size=WRITER_BATCH_SIZE)
+
+
+def write_row(writer: Any, row: dict[str, Any]) -> None:
+    writer.write({k: (v.tolist() if isinstance(v, np.ndarray) else v) for k, v in row.items()})
+
+
+def close_writer(writer: Any) -> None:
+    writer.finalize()
+    writer.close()
+
+
+def table_rows(table: pa.Table) -> list[dict[str, Any]]:
+    rows = table.to_pylist()
+    for row in rows:
+        row["observation.state"] = np.asarray(row["observation.state"], dtype=np.float32)
+        row["action"] = np.asarray(row["action"], dtype=np.float32)
+    return rows

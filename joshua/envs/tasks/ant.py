@@ -1,0 +1,54 @@
+"""ant: quadruped forward locomotion on Brax's own ant.xml (loaded from the installed brax
+package, `brax:envs/assets/ant.xml`), with Brax's MJX solver settings, start pose, reset noise,
+reward and termination, so returns compare one to one with `brax.envs.get_environment("ant")`."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import mujoco
+import numpy as np
+
+from joshua.envs.context import TaskContext
+from joshua.envs.tasks import TaskSpec, register_task
+
+ANT_MJCF = "brax:envs/assets/ant.xml"
+# brax/envs/ant.py, backend="mjx": Newton, 1 iteration, 4 line-search iterations, no Euler damping.
+BRAX_MJX_SOLVER = {"solver": "newton", "iterations": 1, "ls_iterations": 4, "eulerdamp": False}
+
+
+def build_ant_context(model: mujoco.MjModel, params: dict[str, Any], dt: float, episode_length: int) -> TaskContext:
+    hinges = [j for j in range(model.njnt) if model.jnt_type[j] == mujoco.mjtJoint.mjJNT_HINGE]
+    root = next(j for j in range(model.njnt) if model.jnt_type[j] == mujoco.mjtJoint.mjJNT_FREE)
+    init = model.qpos0.copy()
+    nid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_NUMERIC, "init_qpos")
+    if nid >= 0:  # Brax's sys.init_q comes from this custom numeric
+        adr, size = model.numeric_adr[nid], model.numeric_size[nid]
+        init = model.numeric_data[adr : adr + size].copy()
+    torso = int(model.jnt_bodyid[root])
+    return TaskContext(
+        name="ant",
+        mj_model=model,
+        dt=dt,
+        episode_length=episode_length,
+        joint_names=[mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_JOINT, j) for j in hinges],
+        joint_qpos=np.array([model.jnt_qposadr[j] for j in hinges]),
+        joint_qvel=np.array([model.jnt_dofadr[j] for j in hinges]),
+        init_qpos=init,
+        init_qvel=np.zeros(model.nv),
+        init_ctrl=np.zeros(model.nu),
+        action_mode="torque",
+        action_center=np.zeros(model.nu),
+        action_scale=np.ones(model.nu),
+        ctrl_lower=model.actuator_ctrlrange[:, 0].copy(),
+        ctrl_upper=model.actuator_ctrlrange[:, 1].copy(),
+        points={"root": ("body", torso)},
+        root_qpos=int(model.jnt_qposadr[root]),
+        root_qvel=int(model.jnt_dofadr[root]),
+        params=dict(params),
+    )
+
+
+SPEC = register_task(
+    TaskSpec(name="ant", default_mjcf=ANT_MJCF, build_context=build_ant_context, default_solver=BRAX_MJX_SOLVER)
+)

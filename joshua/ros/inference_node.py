@@ -1,0 +1,738 @@
+"""The generic ROS 2 inference node: any registered model, configured only by SystemConfig.
+
+    python infer.py model=random_noise robot=sim_arm            # Hydra
+    python infer.py --config conf/presets/sim_random_noise.pbtxt
+
+Threads (nothing here ever blocks a subscription):
+
+* the **executor thread** spins the node: every input subscription decodes its message
+  (`joshua.ros.io`), rejects malformed ones with a reason, and stores the result in a
+  `LatestCache` (latest value per topic, with its stamp); it also runs the 1 Hz diagnostics timer.
+* the **cycle thread** (`joshua-inference`) runs the model. In TIMER mode it ticks at
+  `control_rate_hz`; in ON_MESSAGE mode a message on `trigger_topic` wakes it (triggers that arrive
+  while a cycle runs are coalesced: the next cycle uses the newest inputs). Each cycle snapshots the
+  cache, checks that every required input is fresh (`max_input_age_ms`), builds an `Observation`,
+  calls `model.forward`, makes the result safe with `ActionGuard` (clip to the joint limits, drop
+  NaN/inf) and publishes it.
+
+Chunked models (`{"action_chunk": (T, D)}`):
+
+* `trajectory_msgs/JointTrajectory` output: the whole chunk is one message, point i at
+  time_from_start (i+1)/control_rate_hz; the controller interpolates, nothing is queued.
+* `Float64MultiArray` / `JointState` output: chunk row 0 is published at once and the rest is
+  queued and drained one action per 1/control_rate_hz. A **new chunk replaces the queue**: what is
+  left of the old chunk is discarded (counted as `chunk_actions_discarded`), because it was
+  planned from older observations. In TIMER mode the model only runs when the queue is empty, so
+  nothing is discarded there; in ON_MESSAGE mode each trigger computes a fresh chunk. Inputs are
+  checked before every drained action too: when a required input goes stale the queue is dropped
+  and nothing moves.
+
+Safety: with `enable_control: false` (the default in conf/model/*.yaml) no command publisher is
+even created; actions are computed and logged (throttled). Stale inputs skip the cycle with a
+reason (counted, throttled warning, `/diagnostics`). A model exception is counted and logged and
+the node keeps cycling. SIGINT/SIGTERM stop `run_node` within a second and print the summary.
+"""
+
+from __future__ import annotations
+
+import collections
+import itertools
+import logging
+import os
+import signal
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from joshua.inference import ActionGuard, CycleStats, run_cycle
+from joshua.models.base import ModelBase
+from joshua.models.observation import Observation
+from joshua.models.registry import build_model, model_type_name
+from joshua.proto import joshua_pb2
+from joshua.ros import io as rosio
+from joshua.ros import qos as rosqos
+from joshua.ros.sync import LatestCache, check_fresh, stale_ages_ms
+
+log = logging.getLogger("joshua.ros.inference")
+
+ModelConfig = joshua_pb2.ModelConfig
+FLOAT_ARRAY = "std_msgs/Float64MultiArray"
+TRAJECTORY = "trajectory_msgs/JointTrajectory"
+JOINT_STATE = "sensor_msgs/JointState"
+DIAGNOSTICS_TOPIC = "/diagnostics"
+DEFAULT_NODE_NAME = "joshua_inference"
+LATENCY_WINDOW = 100_000   # cycles kept for the summary's percentiles
+DIAGNOSTICS_WINDOW = 1_000  # cycles the 1 Hz diagnostics percentiles cover
+
+try:  # the node class needs rclpy; the module stays importable (docs, type checks) without it
+    from rclpy.node import Node as _Node
+except ImportError:  # pragma: no cover - exercised only where the ros extra is missing
+    _Node = object  # type: ignore[assignment,misc]
+
+
+class Throttle:
+    """At most one log line per key per `period_s`; says how many were held back in between."""
+
+    def __init__(self, period_s: float = 2.0):
+        self.period_s = period_s
+        self._last: dict[str, float] = {}
+        self._held: dict[str, int] = {}
+        self._lock = threading.Lock()
+
+    def __call__(self, key: str) -> int | None:
+        """None: stay quiet. Otherwise the number of suppressed occurrences since the last line."""
+        now = time.monotonic()
+        with self._lock:
+            last = self._last.get(key)
+            if last is not None and now - last < self.period_s:
+                self._held[key] = self._held.get(key, 0) + 1
+                return None
+            self._last[key] = now
+            return self._held.pop(key, 0)
+
+
+@dataclass
+class InputSpec:
+    """One configured input topic, resolved: what it decodes to and where it goes in the Observation."""
+
+    topic: str
+    msg_type: str
+    kind: str            # image | compressed | joints | text
+    required: bool
+    name: str            # camera name for images; topic otherwise
+    config: joshua_pb2.TopicConfig
+
+
+_KINDS = {
+    "sensor_msgs/Image": "image",
+    "sensor_msgs/CompressedImage": "compressed",
+    "sensor_msgs/JointState": "joints",
+    "std_msgs/String": "text",
+}
+
+
+def resolve_inputs(config: joshua_pb2.SystemConfig) -> list[InputSpec]:
+    cameras_by_topic = {cam.topic: cam.name for cam in config.robot.cameras}
+    specs = []
+    for topic in config.ai.model.input_topics:
+        kind = _KINDS.get(topic.msg_type)
+        if kind is None:
+            raise ValueError(f"input {topic.name}: unsupported msg_type {topic.msg_type!r}")
+        if kind in ("image", "compressed"):
+            name = topic.camera or cameras_by_topic.get(topic.name) or topic.name.strip("/").replace("/", "_")
+        else:
+            name = topic.name
+        specs.append(InputSpec(topic.name, topic.msg_type, kind, topic.required, name, topic))
+    return specs
+
+
+def joint_names_of(config: joshua_pb2.SystemConfig) -> list[str]:
+    names = [j.name for j in config.robot.joints]
+    return names or [f"joint_{i}" for i in range(config.ai.model.action_dim)]
+
+
+class InferenceNode(_Node):
+    """rclpy node: subscriptions → LatestCache → cycle thread → model → guarded command publisher.
+
+    `model` may be passed in (tests, benches); otherwise it is built from `config.ai.model` with
+    `joshua.models.build_model` and closed with the node. `publish_trace` adds a `~/trace`
+    std_msgs/Header per published cycle (stamp = the trigger message's stamp, frame_id = cycle
+    number), which `bench/ros_latency.py` pairs with the actions to measure end-to-end latency.
+    """
+
+    def __init__(
+        self,
+        config: joshua_pb2.SystemConfig,
+        *,
+        model: ModelBase | None = None,
+        context: Any = None,
+        node_name: str = DEFAULT_NODE_NAME,
+        publish_trace: bool = False,
+        max_cycles: int = 0,
+        log_period_s: float = 2.0,
+    ):
+        from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
+
+        super().__init__(node_name, context=context)
+        self._ros_clock = self.get_clock()
+        self.config = config
+        self.model_config = mc = config.ai.model
+        self.stats = CycleStats()
+        # Bounded: a node may run for days; percentiles are over the most recent cycles.
+        self.stats.latencies = collections.deque(maxlen=LATENCY_WINDOW)  # type: ignore[assignment]
+        self.stats.input_latencies = collections.deque(maxlen=LATENCY_WINDOW)  # type: ignore[assignment]
+        self.joint_names = joint_names_of(config)
+        self.guard = ActionGuard.from_config(config)
+        self._owns_model = model is None
+        self.model = model if model is not None else build_model(mc)
+        if len(config.robot.joints):
+            self.model.set_joint_limits(self.guard.lower, self.guard.upper)
+        self.specs = resolve_inputs(config)
+        self.required = [s.topic for s in self.specs if s.required]
+        self.max_age_s = mc.max_input_age_ms / 1000.0
+        self.period_s = 1.0 / (mc.control_rate_hz or 30.0)
+        self.on_message = mc.trigger == ModelConfig.ON_MESSAGE
+        self.trigger_topic = mc.trigger_topic
+        self.output_type = mc.output_msg_type or FLOAT_ARRAY
+        self.enable_control = bool(mc.enable_control)
+        self.max_cycles = int(max_cycles)
+        self.default_task = config.ai.data_store.metadata.get("task", "")
+        self.cache = LatestCache(clock=self.now)
+        self._throttle = Throttle(log_period_s)
+        self._queue: collections.deque[np.ndarray] = collections.deque()
+        self._queue_lock = threading.Lock()
+        self._stop = threading.Event()
+        self.done = threading.Event()  # set when max_cycles is reached or the node stops
+        self._worker: threading.Thread | None = None
+        self._last_trigger_count = 0
+        self._last_problem = ""
+        self._state = "starting"
+        self._joint_orders: dict[str, rosio.JointOrder] = {}
+
+        self._inputs_group = MutuallyExclusiveCallbackGroup()
+        self._diag_group = MutuallyExclusiveCallbackGroup()
+        # ON_MESSAGE: the trigger topic is subscribed by a second, internal node spun by the cycle
+        # thread's own executor, and its callback runs the cycle inline (no thread hand-off, so the
+        # latency is the echo's plus the model's); the other inputs stay on this node.
+        self._cycle_node = None
+        self._cycle_executor = None
+        self._drain_timer = None
+        if self.on_message:
+            import rclpy
+
+            self._cycle_node = rclpy.create_node(f"{node_name}_cycle", context=context)
+        for spec in self.specs:
+            msg_cls = rosio.message_class(spec.msg_type)
+            profile = rosqos.input_qos(spec.config)
+            callback = self._make_callback(spec)
+            if self._cycle_node is not None and spec.topic == self.trigger_topic:
+                self._cycle_node.create_subscription(msg_cls, spec.topic, self._make_trigger(callback), profile)
+            else:
+                self.create_subscription(msg_cls, spec.topic, callback, profile, callback_group=self._inputs_group)
+            log.debug("subscribed %s (%s, %s)", spec.topic, spec.msg_type, rosqos.describe(profile))
+
+        self._publisher = None
+        if self.enable_control:
+            self._publisher = self.create_publisher(
+                rosio.message_class(self.output_type), mc.output_topic, rosqos.command_qos(mc.output_qos)
+            )
+        self._trace_pub = None
+        if publish_trace:
+            from rclpy.qos import QoSProfile
+            from std_msgs.msg import Header
+
+            self._header = Header
+            self._trace_pub = self.create_publisher(Header, "~/trace", QoSProfile(depth=100))
+        from diagnostic_msgs.msg import DiagnosticArray
+
+        self._diag_pub = self.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC, 10)
+        self._diag_timer = self.create_timer(1.0, self.publish_diagnostics, callback_group=self._diag_group)
+
+    # -- time ----------------------------------------------------------------------------------
+
+    def now(self) -> float:
+        """The node clock in seconds (ROS time: the wall clock, or /clock with use_sim_time)."""
+        clock = self._ros_clock
+        if clock.ros_time_is_active:
+            return clock.now().nanoseconds * 1e-9
+        return time.time()  # what ROS time is without sim time, at a quarter of the cost
+
+    # -- inputs (executor thread) --------------------------------------------------------------
+
+    def _make_callback(self, spec: InputSpec):
+        cache, kind, topic = self.cache, spec.kind, spec.topic
+        if kind == "joints":
+            order = self._joint_orders.setdefault(topic, rosio.JointOrder(self.joint_names))
+
+            def decode(msg):
+                return rosio.joint_state_to_arrays(msg, order)
+        elif kind == "image":
+            decode = rosio.image_msg_to_array
+        elif kind == "compressed":
+            decode = rosio.compressed_image_msg_to_array
+        else:
+            decode = rosio.string_msg_to_text
+
+        def callback(msg) -> None:
+            received = self.now()
+            try:
+                value = decode(msg)
+            except rosio.MessageError as err:
+                self._reject(topic, err.reason)
+                return
+            except Exception as err:  # never let a bad message kill the executor
+                self._reject(topic, f"{type(err).__name__}: {err}")
+                return
+            cache.put(topic, value, rosio.header_stamp(msg), received)
+
+        return callback
+
+    def _reject(self, topic: str, reason: str) -> None:
+        self.cache.reject(topic)
+        self.stats.rejected_messages += 1
+        held = self._throttle(f"reject:{topic}")
+        if held is not None:
+            more = f" (+{held} more)" if held else ""
+            log.warning("dropped a malformed message on %s: %s%s", topic, reason, more)
+
+    def _make_trigger(self, store):
+        trigger_topic = self.trigger_topic
+
+        def on_trigger(msg) -> None:
+            store(msg)  # decode + cache (or reject)
+            if self._stop.is_set() or self.done.is_set():
+                return
+            entry = self.cache.get(trigger_topic)
+            if entry is None or entry.count == self._last_trigger_count:
+                return  # the message was rejected: nothing new to act on
+            self._last_trigger_count = entry.count
+            if self._reached_max():
+                return
+            if self._cycle(trigger_stamp=entry.stamp):
+                self._arm_drain()
+
+        return on_trigger
+
+    def _arm_drain(self) -> None:
+        """ON_MESSAGE with a queued chunk: drain it at the control rate on the cycle executor."""
+        if self._cycle_node is None or not self.queue_length():
+            return
+        if self._drain_timer is None:
+            self._drain_timer = self._cycle_node.create_timer(self.period_s, self._on_drain_timer)
+        else:
+            self._drain_timer.reset()
+
+    def _on_drain_timer(self) -> None:
+        if self._stop.is_set() or not self.queue_length():
+            self._drain_timer.cancel()
+            return
+        self._drain()
+
+    # -- the cycle thread ----------------------------------------------------------------------
+
+    def start(self) -> None:
+        """Start the cycle thread (the executor must be spinning the node already or soon)."""
+        if self._worker is not None:
+            return
+        self._state = "running"
+        if self._cycle_node is not None:
+            from rclpy.executors import SingleThreadedExecutor
+
+            self._cycle_executor = SingleThreadedExecutor(context=self.context)
+            self._cycle_executor.add_node(self._cycle_node)
+            target = self._spin_cycle
+        else:
+            target = self._run
+        self._worker = threading.Thread(target=target, name="joshua-inference", daemon=True)
+        self._worker.start()
+
+    def stop(self, timeout_s: float = 1.0) -> None:
+        """Stop the cycle thread; waits up to timeout_s for a model call in flight."""
+        self._stop.set()
+        if self._cycle_executor is not None:
+            self._cycle_executor.wake()
+        if self._worker is not None and self._worker is not threading.current_thread():
+            self._worker.join(timeout_s)
+            if self._worker.is_alive():
+                log.warning("inference thread still busy in the model after %.1f s; leaving it", timeout_s)
+            elif self._cycle_executor is not None:
+                self._cycle_executor.shutdown(timeout_sec=0.5)
+                self._cycle_executor = None
+        self._state = "stopped"
+        self.done.set()
+
+    def destroy_node(self) -> None:
+        self.stop()
+        if self._cycle_node is not None:
+            self._cycle_node.destroy_node()
+            self._cycle_node = None
+        if self._owns_model:
+            try:
+                self.model.close()
+            except Exception:
+                log.exception("model.close failed")
+        super().destroy_node()
+
+    def _run(self) -> None:
+        try:
+            self._run_timer()
+        except Exception:  # a bug here must be visible, and must not hang run_node
+            log.exception("inference thread crashed")
+        finally:
+            self.done.set()
+
+    def _spin_cycle(self) -> None:
+        try:
+            while not self._stop.is_set() and not self.done.is_set():
+                self._cycle_executor.spin_once(timeout_sec=0.1)
+        except Exception:
+            if not self._stop.is_set():
+                log.exception("inference thread crashed")
+        finally:
+            self.done.set()
+
+    def _reached_max(self) -> bool:
+        if self.max_cycles and self.stats.cycles >= self.max_cycles:
+            self.done.set()
+            return True
+        return False
+
+    def _run_timer(self) -> None:
+        period = self.period_s
+        next_tick = time.monotonic()
+        while not self._stop.is_set():
+            delay = next_tick - time.monotonic()
+            if delay > 0 and self._stop.wait(delay):
+                break
+            behind = time.monotonic() - next_tick
+            if behind > period:  # the previous cycle overran: those ticks are lost, not caught up
+                missed = int(behind // period)
+                self.stats.missed_ticks += missed
+                next_tick += missed * period
+            next_tick += period
+            with self._queue_lock:
+                queued = bool(self._queue)
+            if queued:
+                self._drain()
+            else:
+                if self._reached_max():
+                    break
+                self._cycle()
+
+    def _check_inputs(self) -> tuple[dict, str]:
+        now = self.now()
+        entries = self.cache.snapshot()
+        ok, reason = check_fresh(entries, self.required, self.max_age_s, now)
+        if not ok:
+            self.stats.skip(reason)
+            self._problem(reason, level="warning", detail=stale_ages_ms(entries, self.required, now))
+            with self._queue_lock:
+                if self._queue:
+                    self.stats.chunk_actions_discarded += len(self._queue)
+                    self._queue.clear()
+            return entries, reason
+        return entries, ""
+
+    def _observation(self, entries: dict) -> Observation:
+        obs = Observation(joint_names=list(self.joint_names), task=self.default_task)
+        have_joints = False
+        for spec in self.specs:
+            entry = entries.get(spec.topic)
+            if entry is None:
+                continue
+            obs.stamps[spec.topic] = entry.stamp
+            if spec.kind in ("image", "compressed"):
+                obs.images[spec.name] = entry.value
+            elif spec.kind == "joints":
+                if not have_joints:
+                    obs.joint_positions, obs.joint_velocities, obs.joint_efforts = entry.value
+                    have_joints = True
+                else:
+                    obs.extras[spec.topic] = entry.value.positions
+            elif spec.kind == "text" and entry.value:
+                obs.task = entry.value
+        return obs
+
+    def _cycle(self, trigger_stamp: float | None = None) -> bool:
+        """One model cycle. True when something was published (or would be, enable_control off)."""
+        entries, reason = self._check_inputs()
+        if reason:
+            return False
+        observation = self._observation(entries)
+        output = run_cycle(self.model, self.guard, observation, self.stats, on_error=self._model_error)
+        if output is None:
+            if self.stats.skip_reasons:
+                last = next(reversed(self.stats.skip_reasons))
+                self._problem(last, level="warning")
+            return False
+        chunk = output.get("action_chunk")
+        if self.output_type == TRAJECTORY:
+            points = chunk if chunk is not None else np.asarray(output["actions"])[None]
+            self._publish_trajectory(points)
+        elif chunk is not None and len(chunk):
+            with self._queue_lock:
+                self.stats.chunk_actions_discarded += len(self._queue)
+                self._queue = collections.deque(np.asarray(chunk)[1:])
+            self._publish_action(np.asarray(chunk)[0])
+        else:
+            self._publish_action(output["actions"])
+        if trigger_stamp is not None:
+            self.stats.input_latencies.append(max(0.0, self.now() - trigger_stamp))
+        if self._trace_pub is not None:
+            self._trace_pub.publish(self._header(stamp=rosio.to_stamp(trigger_stamp or 0.0), frame_id=str(self.stats.cycles)))
+        if self._state != "running":
+            log.info("inputs fresh again: cycling")
+        self._state = "running"
+        self._last_problem = ""
+        return True
+
+    def _drain(self) -> None:
+        _, reason = self._check_inputs()
+        if reason:
+            return
+        with self._queue_lock:
+            if not self._queue:
+                return
+            action = self._queue.popleft()
+        self._publish_action(action)
+
+    def _model_error(self, err: BaseException) -> None:
+        self._problem(f"model error: {type(err).__name__}", level="error", exc=err)
+
+    def _problem(self, reason: str, level: str = "warning", detail: Any = None, exc: BaseException | None = None) -> None:
+        changed = reason != self._last_problem
+        self._last_problem = reason
+        self._state = "error" if level == "error" else "skipping"
+        held = self._throttle(f"problem:{reason}")
+        if held is not None:
+            more = f" (+{held} more)" if held else ""
+            extra = f" ages_ms={ {k: round(v, 1) for k, v in detail.items()} }" if isinstance(detail, dict) else ""
+            if exc is not None:
+                log.error("cycle %d: %s: %s%s", self.stats.cycles, reason, exc, more, exc_info=exc if not held else None)
+            elif "no message yet" in reason:
+                log.info("cycle skipped, no motion: %s%s", reason, more)
+            else:
+                log.warning("cycle skipped, no motion: %s%s%s", reason, extra, more)
+        if changed:
+            self.publish_diagnostics()
+
+    # -- outputs -------------------------------------------------------------------------------
+
+    def _publish_action(self, action: np.ndarray) -> None:
+        if self.output_type == JOINT_STATE:
+            msg = rosio.arrays_to_joint_state(self.joint_names, action, stamp=self.now())
+        elif self.output_type == TRAJECTORY:
+            msg = rosio.chunk_to_joint_trajectory(np.asarray(action)[None], self.joint_names, self.period_s)
+        else:
+            msg = rosio.array_to_float64_multiarray(action)
+        self._send(msg, action)
+
+    def _publish_trajectory(self, points: np.ndarray) -> None:
+        msg = rosio.chunk_to_joint_trajectory(points, self.joint_names, self.period_s)
+        self._send(msg, np.asarray(points)[0])
+
+    def _send(self, msg: Any, first_action: np.ndarray) -> None:
+        if self._publisher is None:
+            if self._throttle("would-publish") is not None:
+                log.info(
+                    "would publish %s on %s (enable_control=false): %s",
+                    self.output_type,
+                    self.model_config.output_topic,
+                    np.array2string(np.asarray(first_action), precision=3),
+                )
+            return
+        self._publisher.publish(msg)
+        self.stats.actions_published += 1
+
+    def publish_diagnostics(self) -> None:
+        from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+
+        level = {"running": DiagnosticStatus.OK, "starting": DiagnosticStatus.OK, "stopped": DiagnosticStatus.OK}.get(
+            self._state, DiagnosticStatus.ERROR if self._state == "error" else DiagnosticStatus.WARN
+        )
+        stats = self.stats
+        counters = {
+            "cycles": stats.cycles,
+            "actions": stats.actions_published,
+            "skipped": stats.skipped,
+            "dropped_nonfinite": stats.dropped_nonfinite,
+            "model_errors": stats.model_errors,
+            "rejected_messages": stats.rejected_messages,
+            "missed_ticks": stats.missed_ticks,
+            "queued_actions": self.queue_length(),
+        }
+        recent = np.fromiter(itertools.islice(reversed(stats.latencies), DIAGNOSTICS_WINDOW), dtype=float)
+        if recent.size:
+            counters["latency_p50_ms"] = round(float(np.percentile(recent, 50)) * 1e3, 4)
+            counters["latency_p99_ms"] = round(float(np.percentile(recent, 99)) * 1e3, 4)
+        values = [KeyValue(key=k, value=str(v)) for k, v in counters.items()]
+        values += [KeyValue(key=f"skipped: {r}", value=str(c)) for r, c in self.stats.skip_reasons.items()]
+        values.append(KeyValue(key="enable_control", value=str(self.enable_control).lower()))
+        status = DiagnosticStatus(
+            level=level,
+            name=f"{self.get_name()}: {model_type_name(self.model_config.type)}",
+            message=self._last_problem or self._state,
+            hardware_id=self.config.robot.name,
+            values=values,
+        )
+        msg = DiagnosticArray(status=[status])
+        msg.header.stamp = self.get_clock().now().to_msg()
+        try:
+            self._diag_pub.publish(msg)
+        except Exception:  # the context may be shutting down
+            pass
+
+    def queue_length(self) -> int:
+        with self._queue_lock:
+            return len(self._queue)
+
+
+# ---------------------------------------------------------------------------------------------
+# run_node: what `infer.py` runs when run.dry_run is false
+# ---------------------------------------------------------------------------------------------
+
+
+class _SimProcess:
+    """The simulated robot in its own process (its physics/rendering never steals this one's GIL)."""
+
+    def __init__(self, config: joshua_pb2.SystemConfig):
+        from joshua.config import save_pbtxt
+
+        out = Path(config.run.output_dir) if config.run.output_dir else Path(tempfile.mkdtemp(prefix="joshua_sim_"))
+        out.mkdir(parents=True, exist_ok=True)
+        path = out / "sim_robot_config.pbtxt"
+        save_pbtxt(config, path)
+        command = [sys.executable, "-m", "joshua.ros.sim_robot", "--config", str(path), "--parent-pid", str(os.getpid())]
+        if config.run.output_dir:
+            command += ["--video", str(out / "sim_front.mp4")]
+        self.log_path = out / "sim_robot.log"
+        self._log = open(self.log_path, "w")  # noqa: SIM115 - closed in stop()
+        log.info("starting the simulated robot (python -m joshua.ros.sim_robot; log: %s)", self.log_path)
+        # Its own session: Ctrl-C reaches this process only, which stops the node first and then the
+        # sim (SIGTERM); the sim also exits by itself if this process dies (--parent-pid).
+        self.proc = subprocess.Popen(command, stdout=self._log, stderr=subprocess.STDOUT, start_new_session=True)
+
+    def alive(self) -> bool:
+        return self.proc.poll() is None
+
+    def stop(self, timeout_s: float = 3.0) -> None:
+        if self.proc.poll() is None:
+            self.proc.send_signal(signal.SIGTERM)
+            try:
+                self.proc.wait(timeout_s)
+            except subprocess.TimeoutExpired:
+                log.warning("sim robot did not stop in %.0f s; killing it", timeout_s)
+                self.proc.kill()
+                self.proc.wait(2)
+        self._log.close()
+
+
+def _install_signal_handlers(stop: threading.Event, received: dict) -> dict:
+    if threading.current_thread() is not threading.main_thread():
+        return {}
+    previous = {}
+
+    def handler(signum, _frame):
+        received.setdefault("at", time.monotonic())
+        received.setdefault("name", signal.Signals(signum).name)
+        log.info("%s: shutting down", signal.Signals(signum).name)
+        stop.set()
+
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        previous[sig] = signal.getsignal(sig)
+        signal.signal(sig, handler)
+    return previous
+
+
+def _wait_for_inputs(node: InferenceNode, stop: threading.Event, timeout_s: float, sim: _SimProcess | None) -> bool:
+    deadline = time.monotonic() + timeout_s
+
+    def ready(topic: str) -> bool:
+        if node.on_message and topic == node.trigger_topic:  # its subscription spins only once started
+            return node.count_publishers(topic) > 0
+        return node.cache.get(topic) is not None
+
+    start = time.monotonic()
+    while not stop.is_set() and time.monotonic() < deadline:
+        if all(ready(t) for t in node.required):
+            log.info("inputs ready after %.1f s", time.monotonic() - start)
+            return True
+        if sim is not None and not sim.alive():
+            return False
+        stop.wait(0.05)
+    return False
+
+
+def run_node(
+    config: joshua_pb2.SystemConfig,
+    *,
+    model: ModelBase | None = None,
+    ready_timeout_s: float = 60.0,
+    publish_trace: bool = False,
+) -> CycleStats:
+    """Run the inference node until run.duration_s / run.max_cycles / SIGINT / SIGTERM.
+
+    With run.with_sim the simulated robot starts first (a subprocess running joshua.ros.sim_robot)
+    and the node waits for its required inputs before the clock starts, so the summary counts the
+    run, not the start-up. Returns the run's CycleStats (the caller prints the summary).
+    """
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+
+    stop = threading.Event()
+    received: dict = {}
+    previous = _install_signal_handlers(stop, received)
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    sim = node = executor = spinner = None
+    stats = CycleStats()
+    try:
+        if config.run.with_sim:
+            sim = _SimProcess(config)
+        node = InferenceNode(config, model=model, context=context, publish_trace=publish_trace, max_cycles=config.run.max_cycles)
+        stats = node.stats
+        executor = SingleThreadedExecutor(context=context)
+        executor.add_node(node)
+        spinner = threading.Thread(target=executor.spin, name="joshua-ros", daemon=True)
+        spinner.start()
+        mc = config.ai.model
+        log.info(
+            "inference node up: model %s, %s trigger at %.0f Hz, inputs %s → %s %s (%s)",
+            model_type_name(mc.type),
+            "on_message(" + mc.trigger_topic + ")" if node.on_message else "timer",
+            mc.control_rate_hz,
+            [s.topic for s in node.specs],
+            mc.output_msg_type,
+            mc.output_topic,
+            "publishing" if node.enable_control else "enable_control=false: computing and logging only",
+        )
+        if sim is not None and node.required:
+            log.info("waiting for the simulated robot's %s", ", ".join(node.required))
+            if not _wait_for_inputs(node, stop, ready_timeout_s, sim):
+                if not stop.is_set():
+                    log.error("no input from the simulated robot (see %s)", sim.log_path)
+                    stop.set()
+        if not stop.is_set():
+            node.start()
+            deadline = time.monotonic() + config.run.duration_s if config.run.duration_s else float("inf")
+            while not stop.is_set() and not node.done.is_set() and time.monotonic() < deadline:
+                if sim is not None and not sim.alive():
+                    log.error("the simulated robot exited (code %s; see %s)", sim.proc.returncode, sim.log_path)
+                    break
+                stop.wait(min(0.05, max(0.0, deadline - time.monotonic())))
+    finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+        if node is not None:
+            node.stop()
+        if executor is not None:
+            executor.shutdown(timeout_sec=1.0)
+        if spinner is not None:
+            spinner.join(1.0)
+        if node is not None:
+            node.destroy_node()
+        context.try_shutdown()
+        if sim is not None:
+            sim.stop()
+            _report_sim(sim)
+        if received:
+            log.info("stopped %.2f s after %s", time.monotonic() - received["at"], received["name"])
+    return stats
+
+
+def _report_sim(sim: _SimProcess) -> None:
+    """Repeat the sim robot's closing lines (commands taken, frames, video) in this log."""
+    try:
+        lines = sim.log_path.read_text().splitlines()
+    except OSError:
+        return
+    for line in lines:
+        if "sim robot stopping" in line or "camera video" in line or "Traceback" in line or "Error" in line:
+            log.info("%s", line.split(": ", 1)[-1] if line.startswith("joshua.") else line)

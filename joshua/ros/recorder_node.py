@@ -1,0 +1,308 @@
+"""ROS 2 recorder node: samples cameras, /joint_states and the robot's command topic at the dataset
+fps and feeds synchronised frames to a `RecordingSession`; takes episode commands from a topic,
+services and the terminal.
+
+Interface (node name `recorder`):
+  subscribes  robot.cameras[*].topic (sensor_msgs/Image or CompressedImage), robot.joint_state_topic
+              (sensor_msgs/JointState → observation.state), robot.command_topic
+              (std_msgs/Float64MultiArray → action), /task_description (std_msgs/String, optional),
+              data_store.control_topic (std_msgs/String: start | save | discard | rerecord | stop)
+  services    /recorder/start, /recorder/save, /recorder/discard, /recorder/rerecord, /recorder/stop
+              (std_srvs/Trigger)
+  publishes   /recorder/status (std_msgs/String, JSON: state, episode, frames, elapsed_s, dropped, saved)
+
+Sampling is sample-and-hold: each tick takes the newest message of every input. A tick whose
+camera or joint state is older than data_store.max_input_age_ms (or missing), or that the clock
+thread missed, is a dropped frame, counted with its reason.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import signal
+import threading
+import time
+
+import numpy as np
+
+from joshua.data.episodes import Frame
+from joshua.data.recorder import Command, ProgressLine, RecordingSession, SessionStats, State
+from joshua.proto import joshua_pb2
+
+log = logging.getLogger(__name__)
+
+COMPRESSED_ENCODINGS = ("jpeg", "jpg", "png")
+TASK_TOPIC = "/task_description"
+INPUT_WAIT_S = 20.0  # auto_start waits this long for the first message of every input
+
+
+class RecorderNode:
+    """Owns an rclpy node; kept as a wrapper so this module imports without a ROS graph running."""
+
+    def __init__(self, config: joshua_pb2.SystemConfig, session: RecordingSession, node_name: str = "recorder"):
+        from rclpy.node import Node
+        from rclpy.qos import QoSProfile, qos_profile_sensor_data
+        from sensor_msgs.msg import CompressedImage, Image, JointState
+        from std_msgs.msg import Float64MultiArray, String
+        from std_srvs.srv import Trigger
+
+        self.config = config
+        self.session = session
+        self.store = config.ai.data_store
+        self.joint_names = [j.name for j in config.robot.joints]
+        from joshua.ros.io import JointOrder
+
+        self._joint_order = JointOrder(self.joint_names)
+        self.node = Node(node_name)
+        self._lock = threading.Lock()
+        self._latest: dict[str, tuple[object, float]] = {}  # input key -> (message, monotonic receive time)
+        self._task = self.store.metadata.get("task", "")
+        self._stop = threading.Event()
+        self.ticks = 0
+
+        for cam in config.robot.cameras:
+            compressed = cam.encoding.lower() in COMPRESSED_ENCODINGS
+            self.node.create_subscription(
+                CompressedImage if compressed else Image,
+                cam.topic,
+                lambda msg, key=f"camera:{cam.name}": self._store(key, msg),
+                qos_profile_sensor_data,
+            )
+        self.node.create_subscription(
+            JointState, config.robot.joint_state_topic, lambda m: self._store("joint_states", m), qos_profile_sensor_data
+        )
+        reliable = QoSProfile(depth=10)
+        self.node.create_subscription(Float64MultiArray, config.robot.command_topic, lambda m: self._store("command", m), reliable)
+        self.node.create_subscription(String, TASK_TOPIC, self._on_task, reliable)
+        self.node.create_subscription(String, self.store.control_topic, self._on_control, reliable)
+        for command in Command:
+            self.node.create_service(Trigger, f"/{node_name}/{command.value}", lambda req, resp, c=command: self._on_service(c, resp))
+        self._status_pub = self.node.create_publisher(String, f"/{node_name}/status", reliable)
+        self.node.create_timer(0.5, self._publish_status)
+        self._string = String
+        self._compressed = {cam.name: cam.encoding.lower() in COMPRESSED_ENCODINGS for cam in config.robot.cameras}
+
+    # -- callbacks (executor thread) --------------------------------------------------------------
+
+    def _store(self, key: str, msg: object) -> None:
+        with self._lock:
+            self._latest[key] = (msg, time.monotonic())
+
+    def _on_task(self, msg) -> None:
+        self._task = msg.data
+
+    def _on_control(self, msg) -> None:
+        try:
+            answer = self.session.command(msg.data)
+        except ValueError as err:
+            log.warning("%s", err)
+            return
+        log.info("control %r: %s", msg.data, answer)
+        self._publish_status()
+
+    def _on_service(self, command: Command, response):
+        response.message = self.session.command(command)
+        response.success = response.message.endswith(": ok")
+        self._publish_status()
+        return response
+
+    def _publish_status(self) -> None:
+        self._status_pub.publish(self._string(data=json.dumps(self.session.status())))
+
+    # -- sampling (clock thread) ------------------------------------------------------------------
+
+    def sample(self, now: float) -> tuple[Frame | None, str]:
+        """One synchronised frame from the newest inputs, or (None, why not)."""
+        from joshua.ros import io as rosio
+
+        max_age = self.store.max_input_age_ms / 1000.0
+        with self._lock:
+            latest = dict(self._latest)
+        images = {}
+        for cam in self.config.robot.cameras:
+            entry = latest.get(f"camera:{cam.name}")
+            if entry is None:
+                return None, f"no image yet from {cam.topic}"
+            if max_age and now - entry[1] > max_age:
+                return None, f"stale image from {cam.topic}"
+            try:
+                if self._compressed[cam.name]:
+                    image = rosio.compressed_image_msg_to_array(entry[0])
+                else:
+                    image = rosio.image_msg_to_array(entry[0])
+            except rosio.MessageError as err:
+                return None, f"bad image on {cam.topic}: {err}"
+            if image.ndim == 2:
+                image = image[..., None]
+            images[cam.name] = np.ascontiguousarray(image)
+        entry = latest.get("joint_states")
+        if entry is None:
+            return None, "no joint state yet"
+        if max_age and now - entry[1] > max_age:
+            return None, "stale joint state"
+        try:
+            state = _positions(rosio.joint_state_to_arrays(entry[0], self._joint_order))
+        except rosio.MessageError as err:
+            return None, f"bad joint state: {err}"
+        entry = latest.get("command")
+        if entry is None:
+            return None, "no command yet (is the teleoperator running?)"
+        try:
+            action = rosio.float64_multiarray_to_array(entry[0], len(self.joint_names)).astype(np.float32)
+        except rosio.MessageError as err:
+            return None, f"bad command on {self.config.robot.command_topic}: {err}"
+        return Frame(images=images, state=state, action=action, task=self._task or "default", stamp=time.time()), ""
+
+    def run_clock(self, progress: ProgressLine | None = None) -> None:
+        """Tick at the dataset fps until stopped; missed ticks are dropped frames."""
+        period = 1.0 / self.store.fps
+        next_tick = time.perf_counter()
+        while not self._stop.is_set() and not self.session.done.is_set():
+            now = time.monotonic()
+            self.session.poll(now)
+            if self.session.state == State.RECORDING:
+                frame, reason = self.sample(now)
+                self.session.submit_frame(frame, reason)
+            self.ticks += 1
+            if progress is not None:
+                progress.update()
+            next_tick += period
+            delay = next_tick - time.perf_counter()
+            if delay < -period:  # the clock fell behind: those ticks are lost frames
+                missed = int(-delay // period)
+                for _ in range(missed):
+                    self.session.submit_frame(None, "clock behind")
+                next_tick += missed * period
+                delay = next_tick - time.perf_counter()
+            if delay > 0:
+                self._stop.wait(delay)
+
+    def missing_inputs(self) -> list[str]:
+        """Topics that have not delivered a first message yet."""
+        with self._lock:
+            have = set(self._latest)
+        wanted = {f"camera:{c.name}": c.topic for c in self.config.robot.cameras}
+        wanted["joint_states"] = self.config.robot.joint_state_topic
+        wanted["command"] = self.config.robot.command_topic
+        return [topic for key, topic in wanted.items() if key not in have]
+
+    def wait_for_inputs(self, timeout_s: float) -> list[str]:
+        """Wait until every input has a message (or timeout); returns what is still missing."""
+        deadline = time.monotonic() + timeout_s
+        while (missing := self.missing_inputs()) and time.monotonic() < deadline and not self._stop.is_set():
+            time.sleep(0.05)
+        return missing
+
+    def stop(self) -> None:
+        self._stop.set()
+
+    def destroy(self) -> None:
+        self.node.destroy_node()
+
+
+def _positions(result) -> np.ndarray:
+    """Joint positions (float32, robot order) from joshua.ros.io.joint_state_to_arrays."""
+    return np.asarray(result.positions, dtype=np.float32)
+
+
+def run_node(config: joshua_pb2.SystemConfig, session: RecordingSession) -> SessionStats:
+    """Spin the recorder (and the teleoperator / simulated robot the config asks for) until the
+    session stops, run.duration_s passes (the open episode is saved) or Ctrl-C / SIGTERM (it is not)."""
+    import rclpy
+    from rclpy.executors import MultiThreadedExecutor
+
+    from joshua.ros.teleop import TerminalKeys, make_teleop
+
+    started_rclpy = not rclpy.ok()
+    if started_rclpy:
+        rclpy.init()
+    recorder = RecorderNode(config, session)
+    executor = MultiThreadedExecutor(num_threads=2)
+    executor.add_node(recorder.node)
+    teleop = make_teleop(config)
+    if teleop is not None:
+        executor.add_node(teleop.node)
+    sim = _start_sim(config, executor)
+    spinner = threading.Thread(target=executor.spin, name="joshua-ros", daemon=True)
+    spinner.start()
+
+    interrupted = threading.Event()
+    previous = signal.getsignal(signal.SIGTERM) if threading.current_thread() is threading.main_thread() else None
+    if previous is not None:
+        signal.signal(signal.SIGTERM, lambda *_: (interrupted.set(), recorder.stop()))
+    keys = TerminalKeys([teleop.handle_key] if teleop is not None and hasattr(teleop, "handle_key") else [])
+    keys.add_handler(lambda key: _control_key(session, key))
+    log.info(
+        "recorder ready: %s episodes in %s (%s); %s",
+        session.writer.num_episodes,
+        session.writer.root,
+        joshua_pb2.DataStoreConfig.Format.Name(config.ai.data_store.format),
+        "recording" if config.ai.data_store.auto_start else f"send 'start' on {config.ai.data_store.control_topic} or press SPACE",
+    )
+    clock = threading.Thread(target=recorder.run_clock, args=(ProgressLine(session).__enter__(),), name="joshua-clock", daemon=True)
+    try:
+        with keys:
+            clock.start()
+            if config.ai.data_store.auto_start and session.state == State.IDLE:
+                missing = recorder.wait_for_inputs(INPUT_WAIT_S)
+                if missing:
+                    log.warning("no message yet on %s after %.0f s; recording anyway (frames drop until they come)", missing, INPUT_WAIT_S)
+                session.command(Command.START)
+            deadline = time.monotonic() + config.run.duration_s if config.run.duration_s else float("inf")
+            while not session.done.is_set() and not interrupted.is_set() and time.monotonic() < deadline:
+                session.done.wait(0.1)
+            if time.monotonic() >= deadline and session.state == State.RECORDING:
+                session.command(Command.SAVE)  # a timed run keeps its last episode
+    except KeyboardInterrupt:
+        log.info("interrupted: the open episode (if any) is not saved")
+    finally:
+        recorder.stop()
+        clock.join(5)
+        stats = session.close()
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
+        executor.shutdown(timeout_sec=2)
+        if sim is not None:
+            sim.close()
+        if teleop is not None:
+            teleop.node.destroy_node()
+        recorder.destroy()
+        if started_rclpy and rclpy.ok():
+            rclpy.shutdown()
+    return stats
+
+
+def _control_key(session: RecordingSession, key: str) -> bool:
+    """SPACE start/save, x discard, z re-record, ESC stop."""
+    if key == " ":
+        command = Command.SAVE if session.state == State.RECORDING else Command.START
+    elif key == "x":
+        command = Command.DISCARD
+    elif key == "z":
+        command = Command.RERECORD
+    elif key == "\x1b":
+        command = Command.STOP
+    else:
+        return False
+    log.info("key %r: %s", key, session.command(command))
+    return True
+
+
+class _SimHandle:
+    def __init__(self, closer):
+        self._closer = closer
+
+    def close(self) -> None:
+        self._closer()
+
+
+def _start_sim(config: joshua_pb2.SystemConfig, executor) -> _SimHandle | None:
+    """run.with_sim: the simulated MuJoCo arm (joshua.ros.sim_robot) in this process's executor."""
+    if not config.run.with_sim:
+        return None
+    from joshua.ros import sim_robot
+
+    node = sim_robot.SimRobotNode(config)
+    executor.add_node(node)
+    return _SimHandle(node.destroy_node)

@@ -1,0 +1,35 @@
+"""Generalized Advantage Estimation with time-limit truncation (Brax's convention: a truncated
+step neither bootstraps across the reset nor contributes a learning signal)."""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+
+
+def compute_gae(
+    rewards: jax.Array,
+    values: jax.Array,
+    bootstrap_value: jax.Array,
+    dones: jax.Array,
+    truncations: jax.Array,
+    gamma: float,
+    gae_lambda: float,
+) -> tuple[jax.Array, jax.Array]:
+    """Time-major (T, ...) arrays; `values[t] = V(obs_t)`, `dones[t]` / `truncations[t]` say that
+    the step from obs_t ended the episode (by termination / by time). Returns (advantages,
+    value targets)."""
+    next_values = jnp.concatenate([values[1:], bootstrap_value[None]], axis=0)
+    terminations = dones * (1.0 - truncations)
+    keep = 1.0 - truncations
+    deltas = (rewards + gamma * (1.0 - terminations) * next_values - values) * keep
+
+    def backward(acc: jax.Array, x: tuple[jax.Array, ...]) -> tuple[jax.Array, jax.Array]:
+        delta, done, kept = x
+        acc = delta + gamma * gae_lambda * (1.0 - done) * kept * acc
+        return acc, acc
+
+    _, advantages = jax.lax.scan(
+        backward, jnp.zeros_like(bootstrap_value), (deltas, dones, keep), reverse=True
+    )
+    return advantages, advantages + values

@@ -1,0 +1,94 @@
+"""Actor-critic (Flax) with a state-independent-std Gaussian policy, and a running observation
+normaliser. CleanRL's continuous-action PPO layout: orthogonal init, √2 hidden gain, 0.01 on the
+policy mean and 1.0 on the value head; hidden sizes, activation and a shared trunk are config."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+
+import flax.linen as nn
+import jax
+import jax.numpy as jnp
+from flax import struct
+
+ACTIVATIONS = {"relu": nn.relu, "tanh": nn.tanh, "elu": nn.elu, "swish": nn.swish, "gelu": nn.gelu}
+LOG_2PI_E = math.log(2 * math.pi * math.e)
+
+
+def _dense(size: int, gain: float) -> nn.Dense:
+    return nn.Dense(size, kernel_init=nn.initializers.orthogonal(gain), bias_init=nn.initializers.zeros)
+
+
+class MLP(nn.Module):
+    hidden_sizes: Sequence[int]
+    activation: str = "relu"
+
+    @nn.compact
+    def __call__(self, x: jax.Array) -> jax.Array:
+        act = ACTIVATIONS[self.activation]
+        for size in self.hidden_sizes:
+            x = act(_dense(size, math.sqrt(2))(x))
+        return x
+
+
+class ActorCritic(nn.Module):
+    """obs → (action mean, log std, value)."""
+
+    action_size: int
+    hidden_sizes: Sequence[int] = (256, 256)
+    activation: str = "relu"
+    shared_backbone: bool = False
+    init_log_std: float = 0.0
+
+    @nn.compact
+    def __call__(self, obs: jax.Array) -> tuple[jax.Array, jax.Array, jax.Array]:
+        if self.shared_backbone:
+            trunk = MLP(self.hidden_sizes, self.activation, name="trunk")(obs)
+            pi, vf = trunk, trunk
+        else:
+            pi = MLP(self.hidden_sizes, self.activation, name="actor")(obs)
+            vf = MLP(self.hidden_sizes, self.activation, name="critic")(obs)
+        mean = _dense(self.action_size, 0.01)(pi)
+        value = _dense(1, 1.0)(vf)[..., 0]
+        log_std = self.param("log_std", nn.initializers.constant(self.init_log_std), (self.action_size,))
+        return mean, jnp.broadcast_to(log_std, mean.shape), value
+
+
+def gaussian_log_prob(x: jax.Array, mean: jax.Array, log_std: jax.Array) -> jax.Array:
+    z = (x - mean) * jnp.exp(-log_std)
+    return jnp.sum(-0.5 * jnp.square(z) - log_std - 0.5 * math.log(2 * math.pi), axis=-1)
+
+
+def gaussian_entropy(log_std: jax.Array) -> jax.Array:
+    return jnp.sum(log_std + 0.5 * LOG_2PI_E, axis=-1)
+
+
+@struct.dataclass
+class Normalizer:
+    """Running mean/variance of observations (parallel Welford; summed over devices)."""
+
+    mean: jax.Array
+    var: jax.Array
+    count: jax.Array
+
+    @classmethod
+    def create(cls, size: int) -> Normalizer:
+        return cls(jnp.zeros(size), jnp.ones(size), jnp.asarray(1e-4))
+
+    def update(self, batch: jax.Array, axis_name: str | None = None) -> Normalizer:
+        x = batch.reshape(-1, batch.shape[-1])
+        n = jnp.asarray(x.shape[0], jnp.float32)
+        total, sq = jnp.sum(x, 0), jnp.sum(jnp.square(x), 0)
+        if axis_name is not None:
+            n, total, sq = jax.lax.psum((n, total, sq), axis_name)
+        b_mean = total / n
+        b_var = jnp.maximum(sq / n - jnp.square(b_mean), 0.0)
+        count = self.count + n
+        delta = b_mean - self.mean
+        mean = self.mean + delta * n / count
+        m2 = self.var * self.count + b_var * n + jnp.square(delta) * self.count * n / count
+        return Normalizer(mean, m2 / count, count)
+
+    def __call__(self, obs: jax.Array, clip: float = 10.0) -> jax.Array:
+        return jnp.clip((obs - self.mean) / jnp.sqrt(self.var + 1e-8), -clip, clip)

@@ -1,0 +1,104 @@
+"""Acting: one `lax.scan` over the unroll (policy → vmapped env step), and a deterministic
+evaluation of full episodes. Both run inside jit; the host sees only their results."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+
+from joshua.envs.core import EnvState, MjxEnv
+from joshua.train.ppo.networks import Normalizer, gaussian_log_prob
+
+Apply = Callable[..., tuple[jax.Array, jax.Array, jax.Array]]
+
+
+def collect(
+    env: MjxEnv,
+    apply_fn: Apply,
+    params: Any,
+    normalizer: Normalizer,
+    env_state: EnvState,
+    key: jax.Array,
+    num_steps: int,
+    noise_slice: Callable[[jax.Array], jax.Array] | None = None,
+) -> tuple[EnvState, dict[str, jax.Array]]:
+    """Unroll `num_steps` steps of all (local) envs. `noise_slice(key)` may draw the action noise
+    for the global batch and return this device's rows, so results do not depend on the device
+    count. Returns the last env state and time-major transitions."""
+    step_fn = jax.vmap(env.step)
+
+    def one(carry: tuple[EnvState, jax.Array], _: None) -> tuple[tuple[EnvState, jax.Array], dict]:
+        state, key = carry
+        key, k = jax.random.split(key)
+        mean, log_std, value = apply_fn(params, normalizer(state.obs))
+        noise = noise_slice(k) if noise_slice is not None else jax.random.normal(k, mean.shape)
+        action = mean + jnp.exp(log_std) * noise
+        logp = gaussian_log_prob(action, mean, log_std)
+        nxt = step_fn(state, action)
+        transition = {
+            "obs": state.obs,
+            "action": action,
+            "logp": logp,
+            "value": value,
+            "reward": nxt.reward,
+            "done": nxt.done,
+            "truncation": nxt.truncation,
+            "metrics": nxt.metrics,
+        }
+        return (nxt, key), transition
+
+    env_state = jax.vmap(env.refresh)(env_state)  # new start states for episodes ending in this unroll
+    (env_state, _), traj = jax.lax.scan(one, (env_state, key), None, length=num_steps)
+    return env_state, traj
+
+
+def episode_metrics(traj: dict[str, Any], axis_name: str | None = None) -> dict[str, jax.Array]:
+    """Means over the episodes that ended in this rollout (episode_*, success) and over all
+    steps (reward/*); summed over devices first when sharded."""
+    done = traj["done"]
+    sums = {"episodes": jnp.sum(done), "steps": jnp.asarray(done.size, jnp.float32)}
+    for name, value in traj["metrics"].items():
+        if name.startswith("reward/"):
+            sums[name] = jnp.sum(value)
+        else:
+            sums[name] = jnp.sum(value * done)
+    if axis_name is not None:
+        sums = jax.lax.psum(sums, axis_name)
+    episodes = jnp.maximum(sums["episodes"], 1.0)
+    out = {"episodes": sums["episodes"]}
+    for name, value in sums.items():
+        if name.startswith("reward/"):
+            out[name] = value / sums["steps"]
+        elif name not in ("episodes", "steps"):
+            out[name] = value / episodes
+    return out
+
+
+def evaluate(
+    env: MjxEnv, apply_fn: Apply, params: Any, normalizer: Normalizer, key: jax.Array, num_envs: int
+) -> dict[str, jax.Array]:
+    """Mean return (and success) of `num_envs` full episodes with the deterministic (mean) policy."""
+    state = jax.vmap(env.reset)(jax.random.split(key, num_envs))
+    step_fn = jax.vmap(env.step)
+
+    def one(carry: tuple, _: None) -> tuple[tuple, None]:
+        state, alive, ret, length, success = carry
+        mean, _, _ = apply_fn(params, normalizer(state.obs))
+        nxt = step_fn(state, mean)
+        ret = ret + alive * nxt.reward
+        length = length + alive
+        if "success" in nxt.metrics:
+            success = jnp.where((alive > 0) & (nxt.done > 0), nxt.metrics["success"], success)
+        alive = alive * (1.0 - nxt.done)
+        return (nxt, alive, ret, length, success), None
+
+    zeros = jnp.zeros(num_envs)
+    carry = (state, jnp.ones(num_envs), zeros, zeros, zeros)
+    (_, _, ret, length, success), _ = jax.lax.scan(one, carry, None, length=env.episode_length)
+    out = {"eval/episode_return": jnp.mean(ret), "eval/episode_length": jnp.mean(length)}
+    if env.spec.success is not None:
+        out["eval/success_rate"] = jnp.mean(success)
+    return out

@@ -1,0 +1,202 @@
+"""One PPO update as one jitted function: rollout scan → GAE → epochs × minibatches of Adam steps.
+
+The function runs under `jax.shard_map` over a 1-D mesh of all `jax.devices()` (axis "d"): envs
+(and their transitions) are split across devices, parameters and optimiser state are replicated,
+and gradients, advantage statistics, normaliser statistics and metrics are averaged/summed over
+"d". One device is the same code with a mesh of one. The train and env states are donated, so
+the update reuses their buffers.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import partial
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import optax
+from flax import struct
+from jax.sharding import Mesh, NamedSharding
+from jax.sharding import PartitionSpec as P
+
+from joshua.envs.core import EnvState, MjxEnv
+from joshua.train.ppo.gae import compute_gae
+from joshua.train.ppo.loss import normalize_advantages, ppo_loss
+from joshua.train.ppo.networks import ActorCritic, Normalizer
+from joshua.train.ppo.rollout import collect, episode_metrics
+
+AXIS = "d"
+
+
+@dataclass(frozen=True)
+class PPOSettings:
+    """PPOConfig with defaults applied (plain Python: static under jit)."""
+
+    num_envs: int = 2048
+    total_timesteps: int = 50_000_000
+    num_steps: int = 80
+    learning_rate: float = 3e-4
+    anneal_lr: bool = False
+    gamma: float = 0.99
+    gae_lambda: float = 0.95
+    update_epochs: int = 4
+    num_minibatches: int = 32
+    clip_coef: float = 0.2
+    clip_vloss: bool = False
+    ent_coef: float = 0.0
+    vf_coef: float = 0.5
+    max_grad_norm: float = 0.5
+    norm_adv: bool = True
+    normalize_observations: bool = True
+    reward_scale: float = 1.0
+    hidden_sizes: tuple[int, ...] = (256, 256)
+    activation: str = "relu"
+    target_kl: float = 0.0
+    init_log_std: float = 0.0
+    shared_backbone: bool = False
+    eval_envs: int = 0
+
+    @property
+    def batch_size(self) -> int:
+        return self.num_envs * self.num_steps
+
+    @property
+    def num_updates(self) -> int:
+        return max(1, -(-self.total_timesteps // self.batch_size))
+
+    def network(self, action_size: int) -> ActorCritic:
+        return ActorCritic(action_size, tuple(self.hidden_sizes), self.activation, self.shared_backbone,
+                           self.init_log_std)
+
+
+@struct.dataclass
+class TrainState:
+    params: Any
+    opt_state: Any
+    normalizer: Normalizer
+    key: jax.Array            # legacy uint32 PRNG key (serialisable)
+    env_steps: jax.Array      # int, total env steps so far
+    update: jax.Array         # int, updates done so far
+
+
+def make_optimizer(cfg: PPOSettings) -> optax.GradientTransformation:
+    steps_per_update = cfg.update_epochs * cfg.num_minibatches
+    lr = (optax.linear_schedule(cfg.learning_rate, 0.0, cfg.num_updates * steps_per_update)
+          if cfg.anneal_lr else cfg.learning_rate)
+    chain = [optax.clip_by_global_norm(cfg.max_grad_norm)] if cfg.max_grad_norm > 0 else []
+    return optax.chain(*chain, optax.adam(lr, eps=1e-5))
+
+
+def init_train_state(env: MjxEnv, cfg: PPOSettings, seed: int) -> TrainState:
+    key = jax.random.PRNGKey(seed)
+    key, init_key = jax.random.split(key)
+    net = cfg.network(env.action_size)
+    params = net.init(init_key, jnp.zeros((1, env.observation_size)))
+    return TrainState(
+        params=params,
+        opt_state=make_optimizer(cfg).init(params),
+        normalizer=Normalizer.create(env.observation_size),
+        key=key,
+        env_steps=jnp.zeros((), jnp.int64 if jax.config.jax_enable_x64 else jnp.int32),
+        update=jnp.zeros((), jnp.int32),
+    )
+
+
+def make_mesh(devices: list | None = None) -> Mesh:
+    return Mesh(np.array(devices or jax.devices()), (AXIS,))
+
+
+def reset_envs(env: MjxEnv, key: jax.Array, num_envs: int, mesh: Mesh) -> EnvState:
+    """All envs reset from one key (so the split does not depend on the device count), sharded."""
+    keys = jax.random.split(key, num_envs)
+    sharding = NamedSharding(mesh, P(AXIS))
+    return jax.jit(jax.vmap(env.reset), out_shardings=sharding)(jax.device_put(keys, sharding))
+
+
+def replicate(tree: Any, mesh: Mesh) -> Any:
+    return jax.device_put(tree, NamedSharding(mesh, P()))
+
+
+def make_update(env: MjxEnv, cfg: PPOSettings, mesh: Mesh):
+    """(TrainState, EnvState) → (TrainState, EnvState, metrics), jitted and donated."""
+    n_dev = mesh.devices.size
+    if cfg.num_envs % n_dev:
+        raise ValueError(f"ai.training.ppo.num_envs = {cfg.num_envs} must be divisible by the {n_dev} devices")
+    local_envs = cfg.num_envs // n_dev
+    local_batch = local_envs * cfg.num_steps
+    if local_batch % cfg.num_minibatches:
+        raise ValueError(
+            f"ai.training.ppo: num_envs/devices × num_steps = {local_batch} is not divisible by "
+            f"num_minibatches = {cfg.num_minibatches}"
+        )
+    net = cfg.network(env.action_size)
+    apply_fn = net.apply
+    optimizer = make_optimizer(cfg)
+
+    def noise_slice(key: jax.Array) -> jax.Array:
+        full = jax.random.normal(key, (cfg.num_envs, env.action_size))
+        return jax.lax.dynamic_slice_in_dim(full, jax.lax.axis_index(AXIS) * local_envs, local_envs)
+
+    def sgd_step(carry: tuple, batch: dict[str, jax.Array]) -> tuple[tuple, dict[str, jax.Array]]:
+        params, opt_state, stop = carry
+        if cfg.norm_adv:
+            batch = {**batch, "advantage": normalize_advantages(batch["advantage"], AXIS)}
+        grad_fn = jax.grad(ppo_loss, has_aux=True)
+        grads, stats = grad_fn(params, apply_fn, batch, cfg.clip_coef, cfg.clip_vloss, cfg.vf_coef, cfg.ent_coef)
+        grads, stats = jax.lax.pmean((grads, stats), AXIS)
+        updates, new_opt_state = optimizer.update(grads, opt_state, params)
+        new_params = optax.apply_updates(params, updates)
+        if cfg.target_kl > 0:  # CleanRL's early stop, as a mask inside the scan
+            keep = ~stop
+            new_params = jax.tree.map(lambda n, o: jnp.where(keep, n, o), new_params, params)
+            new_opt_state = jax.tree.map(lambda n, o: jnp.where(keep, n, o), new_opt_state, opt_state)
+            stop = stop | (stats["loss/approx_kl"] > cfg.target_kl)
+        return (new_params, new_opt_state, stop), stats
+
+    def epoch(carry: tuple, key: jax.Array, data: dict[str, jax.Array]) -> tuple[tuple, dict[str, jax.Array]]:
+        perm = jax.random.permutation(key, local_batch)
+        shuffled = jax.tree.map(
+            lambda x: x[perm].reshape((cfg.num_minibatches, -1) + x.shape[1:]), data
+        )
+        return jax.lax.scan(sgd_step, carry, shuffled)
+
+    def update(ts: TrainState, env_state: EnvState) -> tuple[TrainState, EnvState, dict[str, jax.Array]]:
+        key, roll_key, perm_key = jax.random.split(ts.key, 3)
+        env_state, traj = collect(env, apply_fn, ts.params, ts.normalizer, env_state, roll_key,
+                                  cfg.num_steps, noise_slice)
+        normalizer = ts.normalizer.update(traj["obs"], AXIS) if cfg.normalize_observations else ts.normalizer
+        _, _, bootstrap = apply_fn(ts.params, ts.normalizer(env_state.obs))
+        advantages, targets = compute_gae(
+            traj["reward"] * cfg.reward_scale, traj["value"], bootstrap, traj["done"], traj["truncation"],
+            cfg.gamma, cfg.gae_lambda,
+        )
+        flat = lambda x: x.reshape((-1,) + x.shape[2:])  # noqa: E731
+        data = {
+            "obs": flat(normalizer(traj["obs"])),
+            "action": flat(traj["action"]),
+            "logp": flat(traj["logp"]),
+            "value": flat(traj["value"]),
+            "advantage": flat(advantages),
+            "target": flat(targets),
+        }
+        # Different shuffles per device (their data differ anyway); one stream per update.
+        perm_key = jax.random.fold_in(perm_key, jax.lax.axis_index(AXIS))
+        carry = (ts.params, ts.opt_state, jnp.zeros((), bool))
+        (params, opt_state, _), stats = jax.lax.scan(
+            partial(epoch, data=data), carry, jax.random.split(perm_key, cfg.update_epochs)
+        )
+        metrics = episode_metrics(traj, AXIS)
+        metrics.update(jax.tree.map(jnp.mean, stats))
+        metrics["policy/std"] = jnp.mean(jnp.exp(params["params"]["log_std"]))
+        new_ts = TrainState(
+            params=params, opt_state=opt_state, normalizer=normalizer, key=key,
+            env_steps=ts.env_steps + cfg.batch_size, update=ts.update + 1,
+        )
+        return new_ts, env_state, metrics
+
+    sharded = jax.shard_map(
+        update, mesh=mesh, in_specs=(P(), P(AXIS)), out_specs=(P(), P(AXIS), P()), check_vma=False
+    )
+    return jax.jit(sharded, donate_argnums=(0, 1))

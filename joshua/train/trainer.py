@@ -1,0 +1,247 @@
+"""Training entry: `run_training(SystemConfig) -> TrainResult`, dispatched on ai.training.backend.
+
+`mjx`: PPO (joshua/train/ppo) on an MJX task (joshua/envs). The host loop only dispatches the
+jitted update and, every `log_interval` updates, reads the metrics (one sync), prints the progress
+line and reports through the tracker; every `save_interval` updates (and at the end) it writes a
+checkpoint, every `video_interval` updates (and at the end) a rollout video. `resume=<dir>`
+restores params, optimiser state, normaliser, RNG and step counters from the newest checkpoint
+there and continues to total_timesteps.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import time
+from dataclasses import dataclass, field, fields
+from pathlib import Path
+from typing import Any
+
+import jax
+import numpy as np
+from google.protobuf import json_format
+
+from joshua.config.compile import message_to_dict
+from joshua.config.errors import ConfigError
+from joshua.proto import joshua_pb2
+
+log = logging.getLogger(__name__)
+BACKENDS = ("mjx",)
+VIEWERS = ("none", "video", "live")
+
+
+@dataclass
+class TrainResult:
+    """What a run produced; `objective` is what sweepers maximise (final mean episode return, or
+    the deterministic evaluation's return where one ran)."""
+
+    objective: float
+    env_steps: int
+    run_dir: str
+    checkpoint: str | None
+    history: list[dict[str, float]] = field(default_factory=list)
+    videos: list[str] = field(default_factory=list)
+    sps: float = 0.0
+
+
+def run_training(config: joshua_pb2.SystemConfig) -> TrainResult:
+    backend = config.ai.training.backend or "mjx"
+    if backend not in BACKENDS:
+        raise ConfigError(f"ai.training.backend {backend!r} is not supported here; allowed: {', '.join(BACKENDS)}")
+    return train_mjx(config)
+
+
+def ppo_settings(ppo: joshua_pb2.PPOConfig):
+    """PPOConfig → PPOSettings: zero numbers and empty lists take the defaults; booleans, ent_coef,
+    max_grad_norm, target_kl, init_log_std and eval_envs are taken as written."""
+    from joshua.train.ppo.update import PPOSettings
+
+    literal = {"anneal_lr", "clip_vloss", "norm_adv", "normalize_observations", "shared_backbone", "ent_coef",
+               "max_grad_norm", "target_kl", "init_log_std", "eval_envs"}
+    values = {}
+    for f in fields(PPOSettings):
+        value = getattr(ppo, f.name)
+        if f.name == "hidden_sizes":
+            value = tuple(int(v) for v in value)
+        if f.name in literal or value:
+            values[f.name] = value
+    return PPOSettings(**values)
+
+
+_COMPILED: dict[tuple, tuple[Any, Any]] = {}
+
+
+def _env_and_update(task: joshua_pb2.TaskConfig, cfg, mesh):
+    """Build (env, jitted update) once per (task, settings, devices) in this process, so a resumed
+    or repeated run in the same process reuses the compiled update."""
+    from dataclasses import replace
+
+    from joshua.envs import make_env
+    from joshua.train.ppo.update import make_update
+
+    # The run length only matters to the update through an annealed learning rate.
+    shape_cfg = cfg if cfg.anneal_lr else replace(cfg, total_timesteps=0, eval_envs=0)
+    key = (task.SerializeToString(deterministic=True), shape_cfg, tuple(d.id for d in mesh.devices.flat))
+    if key not in _COMPILED:
+        env = make_env(task)
+        _COMPILED[key] = (env, make_update(env, cfg, mesh))
+    return _COMPILED[key]
+
+
+def _scalar_dict(metrics: dict[str, Any]) -> dict[str, float]:
+    return {k: float(np.asarray(v)) for k, v in jax.device_get(metrics).items()}
+
+
+def train_mjx(config: joshua_pb2.SystemConfig) -> TrainResult:
+    from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
+
+    from joshua.tracking import make_tracker
+    from joshua.train import checkpoint as ckpt
+    from joshua.train.ppo.rollout import evaluate
+    from joshua.train.ppo.update import init_train_state, make_mesh, replicate, reset_envs
+
+    tc = config.ai.training
+    if not tc.task.name:
+        raise ConfigError("ai.training.task.name is required (e.g. task=reach)")
+    viewer = tc.viewer or "none"
+    if viewer not in VIEWERS:
+        raise ConfigError(f"ai.training.viewer {viewer!r}: allowed {', '.join(VIEWERS)}")
+    cfg = ppo_settings(tc.ppo)
+    run_dir = Path(tc.output_dir or config.run.output_dir or f"outputs/train_{tc.task.name}")
+    run_dir.mkdir(parents=True, exist_ok=True)
+    mesh = make_mesh()
+    env, update = _env_and_update(tc.task, cfg, mesh)
+    net = cfg.network(env.action_size)
+    log.info("task %s: obs %d, actions %d, dt %.3fs (%d substeps), %d envs on %d device(s) (%s)",
+             tc.task.name, env.observation_size, env.action_size, env.dt, env.substeps, cfg.num_envs,
+             mesh.devices.size, jax.devices()[0].platform)
+
+    state = init_train_state(env, cfg, int(tc.seed))
+    if tc.resume:
+        source = ckpt.find_checkpoint(tc.resume)
+        state = ckpt.load_state(source, state)
+        log.info("resumed from %s at %d env steps (update %d)", source, int(state.env_steps), int(state.update))
+    state = replicate(state, mesh)
+    env_key = jax.random.fold_in(state.key, int(state.update))
+    env_state = reset_envs(env, env_key, cfg.num_envs, mesh)
+
+    metadata = {
+        **env.metadata(),
+        "network": {"hidden_sizes": list(cfg.hidden_sizes), "activation": cfg.activation,
+                    "shared_backbone": cfg.shared_backbone, "init_log_std": cfg.init_log_std},
+        "ppo": {f.name: getattr(cfg, f.name) for f in fields(cfg)},
+        "seed": int(tc.seed),
+        "config": message_to_dict(config),
+    }
+    eval_fn = None
+    if cfg.eval_envs:
+        eval_fn = jax.jit(lambda p, n, k: evaluate(env, net.apply, p, n, k, cfg.eval_envs))
+    videos_on = viewer in ("video", "live") or tc.video_interval > 0
+    live = None
+    if viewer == "live":
+        from joshua.train.video import LiveViewer, can_open_viewer
+
+        if can_open_viewer():
+            live = LiveViewer(env.mj_model)
+        else:
+            log.warning("viewer=live needs a display (DISPLAY is unset); rendering mp4 videos instead")
+    extra = json_format.MessageToDict(tc.extra) if tc.HasField("extra") else {}
+    max_seconds = float(extra.get("max_seconds", 0))  # wall-clock budget: stop early at a log point
+    recorder = None
+    if videos_on:
+        from joshua.train.video import make_recorder
+
+        recorder = make_recorder(env, net.apply, int(extra.get("video_steps", min(env.episode_length, 300))))
+
+    start_update, total = int(state.update), cfg.num_updates
+    log_every = max(1, int(tc.log_interval or 10))
+    history: list[dict[str, float]] = []
+    videos: list[str] = []
+    last_ckpt: Path | None = None
+    objective = float("nan")
+
+    def make_video(tag: str) -> None:
+        from joshua.train.video import render_mp4
+
+        key = jax.random.fold_in(jax.random.PRNGKey(int(tc.seed)), int(state.update))
+        frames = jax.device_get(recorder(state.params, state.normalizer, key))
+        if live is not None:
+            live.play(frames, env.dt)
+            return
+        path = render_mp4(env.mj_model, frames, run_dir / "videos" / f"{tag}.mp4", 1.0 / env.dt,
+                          camera=_video_camera(env))
+        videos.append(str(path))
+        tracker.log_artifact(str(path), "videos")
+        log.info("video: %s", path)
+
+    with make_tracker(config) as tracker, Progress(
+        TextColumn("[bold]{task.description}"), BarColumn(), TextColumn("{task.fields[status]}"),
+        TimeElapsedColumn(), TimeRemainingColumn(), transient=False,
+    ) as progress:
+        bar = progress.add_task(f"ppo {tc.task.name}", total=total, completed=start_update, status="compiling")
+        t_log, steps_log = time.perf_counter(), int(state.env_steps)
+        t_start, steps_start = t_log, steps_log
+        for u in range(start_update, total):
+            state, env_state, metrics = update(state, env_state)
+            done_updates = u + 1
+            last = done_updates == total
+            if done_updates % log_every == 0 or last:
+                m = _scalar_dict(metrics)  # the one host sync per log interval
+                now, steps = time.perf_counter(), done_updates * cfg.batch_size
+                m["sps"] = (steps - steps_log) / max(now - t_log, 1e-9)
+                t_log, steps_log = now, steps
+                if eval_fn is not None:
+                    ek = jax.random.fold_in(jax.random.PRNGKey(int(tc.seed) + 1), done_updates)
+                    m.update(_scalar_dict(eval_fn(state.params, state.normalizer, ek)))
+                    t_log = time.perf_counter()  # evaluation time is not training time
+                m["env_steps"] = float(steps)
+                history.append(m)
+                tracker.log_metrics(m, step=steps)
+                status = (f"{steps:,} steps  {m['sps']:,.0f} sps  return {m['episode_return']:.2f}  "
+                          f"len {m['episode_length']:.0f}")
+                if "success" in m:
+                    status += f"  success {m['success']:.2f}"
+                if "eval/episode_return" in m:
+                    status += f"  eval {m['eval/episode_return']:.2f}"
+                progress.update(bar, completed=done_updates, status=status)
+                if not progress.console.is_terminal:  # logs and CI: one line per log interval
+                    log.info("update %d/%d: %s", done_updates, total, status)
+            out_of_time = bool(max_seconds) and done_updates % log_every == 0 and (
+                time.perf_counter() - t_start > max_seconds)
+            if out_of_time and not last:
+                log.warning("max_seconds %.0f reached after %d updates; stopping", max_seconds, done_updates)
+                last = True
+            if (tc.save_interval and done_updates % tc.save_interval == 0) or last:
+                last_ckpt = ckpt.save_checkpoint(run_dir, state, metadata)
+            if recorder is not None and ((tc.video_interval and done_updates % tc.video_interval == 0) or last):
+                make_video(f"update_{done_updates:06d}")
+            if last:
+                break
+        if last_ckpt is not None:
+            tracker.log_artifact(str(last_ckpt), "checkpoints")
+    if live is not None:
+        live.close()
+    elapsed = time.perf_counter() - t_start
+    end_steps = int(jax.device_get(state.env_steps))
+    if history:
+        final = history[-1]
+        objective = final.get("eval/episode_return", final.get("episode_return", float("nan")))
+        if not math.isfinite(objective):
+            objective = float("nan")
+    sps = (end_steps - steps_start) / max(elapsed, 1e-9)
+    log.info("done: %d env steps, %.0f steps/s overall, objective %.3f, checkpoint %s",
+             end_steps, sps, objective, last_ckpt)
+    return TrainResult(objective=objective, env_steps=end_steps, run_dir=str(run_dir),
+                       checkpoint=str(last_ckpt) if last_ckpt else None, history=history, videos=videos, sps=sps)
+
+
+def _video_camera(env) -> str | None:
+    cam = (env.ctx.params or {}).get("camera")
+    if cam:
+        return cam
+    import mujoco
+
+    for name in ("front", "track"):
+        if mujoco.mj_name2id(env.mj_model, mujoco.mjtObj.mjOBJ_CAMERA, name) >= 0:
+            return name
+    return None

@@ -1,0 +1,157 @@
+"""Cloud storage against a real S3-compatible server on loopback (moto in server mode): episodes
+upload with markers written last, a failed upload is retried, a killed upload never leaves an
+episode that readers take as complete, and a LeRobot dataset loads from what was uploaded."""
+
+from __future__ import annotations
+
+import logging
+import signal
+import socket
+import subprocess
+import sys
+import threading
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from joshua.data.recorder import Command, RecordingSession
+from joshua.data.storage import RemoteStore, Uploader
+from joshua.data.writers import make_writer, read_episodes
+from joshua.proto import joshua_pb2
+
+from .helpers import frame, schema, store_config
+from .record_worker import s3_options
+
+REPO = Path(__file__).resolve().parents[2]
+BUCKET = "joshua-test"
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+class S3Server:
+    """moto's ThreadedMotoServer on a free loopback port; stop/start keeps its data (same process)."""
+
+    def __init__(self):
+        from moto.server import ThreadedMotoServer
+
+        self._cls = ThreadedMotoServer
+        self.port = free_port()
+        self.endpoint = f"http://127.0.0.1:{self.port}"
+        self.server = None
+
+    def start(self) -> None:
+        self.server = self._cls(ip_address="127.0.0.1", port=self.port, verbose=False)
+        self.server.start()
+
+    def stop(self) -> None:
+        self.server.stop()
+
+
+@pytest.fixture(scope="module")
+def s3():
+    import boto3
+
+    server = S3Server()
+    server.start()
+    boto3.client(
+        "s3", endpoint_url=server.endpoint, aws_access_key_id="testing", aws_secret_access_key="testing", region_name="us-east-1"
+    ).create_bucket(Bucket=BUCKET)
+    yield server
+    server.stop()
+
+
+def record(writer, lengths, spec):
+    writer.open()
+    frames = {}
+    for length in lengths:
+        index = writer.begin_episode()
+        frames[index] = [frame(index, i, spec, smooth=True) for i in range(length)]
+        for f in frames[index]:
+            writer.add_frame(f)
+        writer.end_episode()
+    return frames
+
+
+def test_lerobot_session_uploads_and_the_remote_copy_loads(tmp_path, s3):
+    from lerobot.datasets import LeRobotDataset
+
+    spec = schema(height=48, width=64)
+    url = f"s3://{BUCKET}/lerobot"
+    config = store_config("LEROBOT", repo_id="test/cloud", video_codec="h264")
+    writer = make_writer(tmp_path / "local", spec, config)
+    store = RemoteStore(url, s3_options(s3.endpoint), attempts=3, base_delay=0.1)
+    uploader = Uploader(writer.root, store, order=writer.upload_order, exclude=writer.is_temporary, mutable=writer.is_mutable)
+    session = RecordingSession(writer, config, uploader)
+    session.open()
+    for index in range(2):
+        session.command(Command.START)
+        assert session.wait_idle()  # episode 0's save is durable before episode 1 takes frames
+        for i in range(5):
+            assert session.submit_frame(frame(index, i, spec, smooth=True))
+        session.command(Command.SAVE)
+    stats = session.close()
+    assert stats.episodes_saved == 2 and not stats.errors
+    assert store.complete_episodes() == [0, 1]
+    assert store.fs.exists(f"{BUCKET}/lerobot/meta/info.json")
+
+    copy = tmp_path / "downloaded"
+    store.download(copy)
+    ds = LeRobotDataset("test/cloud", root=copy)
+    assert ds.num_episodes == 2 and len(ds) == 10
+    np.testing.assert_array_equal(ds[7]["action"].numpy(), frame(1, 2, spec, True).action)
+
+
+def test_failed_upload_is_retried_until_the_server_is_back(tmp_path, s3, caplog):
+    spec = schema()
+    writer = make_writer(tmp_path / "local", spec, store_config("PARQUET"))
+    record(writer, [3], spec)
+    store = RemoteStore(f"s3://{BUCKET}/retry", s3_options(s3.endpoint), attempts=6, base_delay=0.4)
+    uploader = Uploader(writer.root, store, order=writer.upload_order)
+    s3.stop()  # the network goes away ...
+    threading.Timer(1.2, s3.start).start()  # ... and comes back while the uploader is retrying
+    with caplog.at_level(logging.WARNING, logger="joshua.data.storage"):
+        uploader.upload_now(writer.completed_indices(writer.root))
+    assert any("retrying" in r.message for r in caplog.records)
+    assert store.complete_episodes() == [0]
+    assert store.fs.cat_file(f"{BUCKET}/retry/data/episode_000000.parquet") == (writer.root / "data/episode_000000.parquet").read_bytes()
+    writer.close()
+
+
+def test_killed_upload_never_leaves_an_episode_marked_complete(tmp_path, s3):
+    spec = schema()
+    writer = make_writer(tmp_path / "local", spec, store_config("CSV"))
+    frames = record(writer, [30, 30], spec)  # 120 PNG files + tables: the upload takes a while
+    writer.close()
+    url = f"s3://{BUCKET}/killed"
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "tests.data.record_worker", "upload", str(writer.root), url, s3.endpoint],
+        cwd=REPO,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.DEVNULL,
+        text=True,
+    )
+    uploaded = 0
+    for line in proc.stdout:
+        uploaded += "uploaded images/" in line
+        if uploaded >= 20:
+            break
+    proc.send_signal(signal.SIGKILL)
+    proc.communicate(timeout=30)
+    store = RemoteStore(url, s3_options(s3.endpoint))
+    assert store.complete_episodes() == []  # killed mid-upload: nothing claims to be complete
+    assert not store.fs.exists(f"{BUCKET}/killed/{writer.marker_rel(0)}")
+
+    # the restart finishes the job; every episode then reads back identical from the remote copy
+    Uploader(writer.root, store, order=writer.upload_order).upload_now([0, 1])
+    assert store.complete_episodes() == [0, 1]
+    copy = tmp_path / "downloaded"
+    store.download(copy)
+    episodes = read_episodes(copy, joshua_pb2.DataStoreConfig.CSV)
+    for ep in episodes:
+        np.testing.assert_array_equal(ep.images["front"], np.stack([f.images["front"] for f in frames[ep.index]]))
+        np.testing.assert_array_equal(ep.action, np.stack([f.action for f in frames[ep.index]]))

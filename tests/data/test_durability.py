@@ -1,0 +1,158 @@
+"""Nothing lost: SIGKILL of a recording process at a random frame, or in the middle of a LeRobot save,
+loses at most the open episode; the dataset still loads and a restart continues the numbering.
+Unwritable paths are refused at start."""
+
+from __future__ import annotations
+
+import random
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from joshua.data.episodes import StorageError
+from joshua.data.storage import check_writable
+from joshua.data.writers import make_writer, read_episodes
+from joshua.proto import joshua_pb2
+
+from .helpers import frame, schema, store_config
+
+REPO = Path(__file__).resolve().parents[2]
+
+
+def start_worker(*args: str) -> subprocess.Popen:
+    return subprocess.Popen(
+        [sys.executable, "-m", "tests.data.record_worker", *args],
+        cwd=REPO,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.DEVNULL,
+        text=True,
+    )
+
+
+def kill_after_saves(proc: subprocess.Popen, saves: int, extra_s: float) -> list[int]:
+    """Read the worker's lines until `saves` episodes are saved, wait `extra_s`, SIGKILL it."""
+    saved = []
+    assert proc.stdout is not None
+    while len(saved) < saves:
+        line = proc.stdout.readline()
+        assert line, "worker ended before saving enough episodes"
+        if line.startswith("saved"):
+            saved.append(int(line.split()[1]))
+    time.sleep(extra_s)
+    proc.send_signal(signal.SIGKILL)
+    rest, _ = proc.communicate(timeout=30)
+    saved += [int(line.split()[1]) for line in rest.splitlines() if line.startswith("saved")]
+    return saved
+
+
+@pytest.mark.parametrize("fmt", ["LEROBOT", "PARQUET"])
+def test_sigkill_at_a_random_frame_loses_only_the_open_episode(tmp_path, fmt):
+    from lerobot.datasets import LeRobotDataset
+
+    root = tmp_path / "ds"
+    rng = random.Random(fmt)
+    fps, frames = 30.0, 12  # 0.4 s episodes, saved back to back
+    proc = start_worker("session", fmt, str(root), "--frames", str(frames), "--fps", str(fps))
+    saved = kill_after_saves(proc, saves=2, extra_s=rng.uniform(0.0, frames / fps))
+    spec = schema(height=48, width=64, fps=fps)
+    config = store_config(fmt, repo_id="test/crash", video_codec="h264")
+    writer = make_writer(root, spec, config)
+    next_index = writer.open()
+    # every episode reported saved survived; at most one more (committed just before the kill, not yet
+    # reported); nothing partial: the counts on disk agree with what loads
+    assert len(saved) <= next_index <= len(saved) + 1 and next_index == writer.num_episodes
+    writer.begin_episode()  # the restart resumes at the next index
+    for i in range(5):
+        writer.add_frame(frame(next_index, i, spec, smooth=True))
+    assert writer.end_episode().index == next_index
+    writer.close()
+    episodes = read_episodes(root, config.format)
+    assert [e.index for e in episodes] == list(range(next_index + 1))
+    assert all(abs(len(e) - frames) <= 2 for e in episodes[:-1]) and len(episodes[-1]) == 5
+    if fmt == "LEROBOT":
+        ds = LeRobotDataset("test/crash", root=root)
+        assert ds.num_episodes == next_index + 1
+        _ = ds[len(ds) - 1]["observation.images.front"]  # video of the resumed episode decodes
+
+
+def test_sigkill_inside_a_lerobot_save_rolls_back_to_the_last_complete_episode(tmp_path):
+    from lerobot.datasets import LeRobotDataset
+
+    root = tmp_path / "ds"
+    proc = start_worker("crash-in-save", str(root))
+    out, _ = proc.communicate(timeout=120)
+    assert "saved 0" in out and "killing" in out and proc.returncode == -signal.SIGKILL
+    assert (root / ".joshua" / "journal").is_dir()  # the kill landed between LeRobot's save and our commit
+    writer = make_writer(root, schema(height=48, width=64), store_config("LEROBOT", repo_id="test/crash", video_codec="h264"))
+    assert writer.open() == 1  # episode 1 rolled back
+    writer.close()
+    ds = LeRobotDataset("test/crash", root=root)
+    assert ds.num_episodes == 1 and len(ds) == 6
+    assert not list(root.glob("data/chunk-000/file-001.parquet"))
+    np.testing.assert_allclose(ds[5]["observation.state"].numpy(), frame(0, 5, schema(48, 64), True).state)
+
+
+def test_unwritable_base_path_fails_at_start_with_the_path(tmp_path):
+    blocker = tmp_path / "file"
+    blocker.write_text("not a folder")
+    with pytest.raises(StorageError, match="is a file, not a folder"):
+        check_writable(blocker / "dataset")
+    with pytest.raises(StorageError, match="MiB free"):
+        check_writable(tmp_path / "ds", min_free_bytes=2**62)
+
+
+def test_write_failure_at_the_episode_boundary_keeps_earlier_episodes(tmp_path):
+    """A real OS write failure at save time (a file where the marker folder must be: ENOTDIR)."""
+    spec = schema()
+    root = tmp_path / "ds"
+    writer = make_writer(root, spec, store_config("JSONL"))
+    writer.open()
+    writer.begin_episode()
+    for i in range(3):
+        writer.add_frame(frame(0, i, spec))
+    writer.end_episode()
+    writer.begin_episode()
+    for i in range(3):
+        writer.add_frame(frame(1, i, spec))
+    (root / "meta").rename(tmp_path / "meta_moved")  # the marker folder's parent goes away ...
+    (root / "meta").write_text("")  # ... and a file blocks it: writing the marker fails (ENOTDIR)
+    with pytest.raises(StorageError, match="episode 1 could not be saved.*earlier episodes"):
+        writer.end_episode()
+    (root / "meta").unlink()
+    (tmp_path / "meta_moved").rename(root / "meta")
+    writer.close()
+    reopened = make_writer(root, spec, store_config("JSONL"))
+    assert reopened.open() == 1
+    reopened.close()
+    assert [e.index for e in read_episodes(root, joshua_pb2.DataStoreConfig.JSONL)] == [0]
+
+
+def test_lerobot_save_failure_rolls_back_and_earlier_episodes_load(tmp_path):
+    from lerobot.datasets import LeRobotDataset
+
+    spec = schema(height=48, width=64)
+    root = tmp_path / "ds"
+    config = store_config("LEROBOT", repo_id="test/fail", video_codec="h264")
+    writer = make_writer(root, spec, config)
+    writer.open()
+    for index in range(2):
+        writer.begin_episode()
+        for i in range(4):
+            writer.add_frame(frame(index, i, spec, smooth=True))
+        if index == 0:
+            writer.end_episode()
+    blocker = root / "data" / "chunk-000" / "file-001.parquet"
+    blocker.mkdir()  # where LeRobot will write episode 1's table: the write fails (EISDIR)
+    with pytest.raises(StorageError, match="episode 1 could not be saved.*earlier episodes are intact"):
+        writer.end_episode()
+    blocker.rmdir()
+    ds = LeRobotDataset("test/fail", root=root)
+    assert ds.num_episodes == 1 and len(ds) == 4
+    reopened = make_writer(root, spec, config)
+    assert reopened.open() == 1
+    reopened.close()

@@ -1,0 +1,186 @@
+"""The recorder node on a real rclpy graph: synthetic cameras and joint states published by the test,
+the scripted teleoperator driving the command topic, episodes controlled through the services and
+the control topic. What lands on disk is exactly what was published."""
+
+from __future__ import annotations
+
+import json
+import threading
+import time
+
+import numpy as np
+import pytest
+
+from joshua.config.compose import compose_system_config
+from joshua.data.recorder import build_session
+from joshua.data.writers import read_episodes
+
+pytestmark = pytest.mark.ros
+
+
+def pattern(value: int, height: int, width: int) -> np.ndarray:
+    """A camera image that encodes `value` (0..255) so the test can tell frames apart."""
+    image = np.zeros((height, width, 3), np.uint8)
+    image[..., 0] = value
+    image[..., 1] = np.arange(width, dtype=np.uint8)[None, :]
+    image[..., 2] = 255 - value
+    return image
+
+
+class FakeRobot:
+    """Publishes both cameras and /joint_states (names shuffled) at 30 Hz; records the commands it gets."""
+
+    def __init__(self, config):
+        from rclpy.node import Node
+        from sensor_msgs.msg import Image, JointState
+        from std_msgs.msg import Float64MultiArray, String
+
+        from joshua.ros import io as rosio
+
+        self.rosio = rosio
+        self.config = config
+        self.node = Node("fake_robot")
+        self.cams = [(c, self.node.create_publisher(Image, c.topic, 5)) for c in config.robot.cameras]
+        self.js_pub = self.node.create_publisher(JointState, config.robot.joint_state_topic, 5)
+        self.names = [j.name for j in config.robot.joints]
+        self.commands: list[np.ndarray] = []
+        self.node.create_subscription(Float64MultiArray, config.robot.command_topic, lambda m: self.commands.append(np.array(m.data, np.float32)), 50)
+        self.statuses: list[dict] = []
+        self.node.create_subscription(String, "/recorder/status", lambda m: self.statuses.append(json.loads(m.data)), 10)
+        self.count = 0
+        self.node.create_timer(1 / 30, self.tick)
+
+    def state(self, count: int) -> np.ndarray:
+        return np.linspace(-0.5, 0.5, len(self.names)) * np.sin(count / 10)
+
+    def tick(self) -> None:
+        self.count += 1
+        value = self.count % 256
+        for cam, pub in self.cams:
+            pub.publish(self.rosio.array_to_image_msg(pattern(value, cam.height, cam.width), "rgb8"))
+        order = list(reversed(range(len(self.names))))  # joint order differs from the robot's
+        q = self.state(self.count)
+        self.js_pub.publish(self.rosio.arrays_to_joint_state([self.names[i] for i in order], q[order]))
+
+
+def call(node, name: str, timeout: float = 10.0) -> str:
+    from std_srvs.srv import Trigger
+
+    client = node.create_client(Trigger, name)
+    assert client.wait_for_service(timeout), f"service {name} not available"
+    future = client.call_async(Trigger.Request())
+    deadline = time.monotonic() + timeout
+    while not future.done() and time.monotonic() < deadline:
+        time.sleep(0.02)
+    assert future.done(), f"{name} did not answer"
+    return future.result().message
+
+
+def wait_for(predicate, timeout: float = 15.0) -> None:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if predicate():
+            return
+        time.sleep(0.05)
+    raise AssertionError("timed out")
+
+
+def test_recorder_node_records_what_was_published(tmp_path):
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+    from std_msgs.msg import String
+
+    from joshua.ros.recorder_node import run_node
+
+    root = tmp_path / "ds"
+    config = compose_system_config(
+        "record",
+        [
+            "data_store=jsonl",
+            f"ai.data_store.base_path={root}",
+            "run.with_sim=false",
+            "ai.data_store.auto_start=false",
+            "ai.data_store.episode_time_s=0",
+            "ai.data_store.num_episodes=0",
+            "ai.data_store.teleop=scripted",
+            "ai.data_store.metadata.task=pick the cube",
+        ],
+    )
+    rclpy.init()
+    robot = FakeRobot(config)
+    executor = SingleThreadedExecutor()
+    executor.add_node(robot.node)
+    spinner = threading.Thread(target=executor.spin, daemon=True)
+    spinner.start()
+    session = build_session(config)
+    session.open()
+    result = {}
+    runner = threading.Thread(target=lambda: result.setdefault("stats", run_node(config, session)), daemon=True)
+    runner.start()
+    control = robot.node.create_publisher(String, config.ai.data_store.control_topic, 10)
+    try:
+        wait_for(lambda: len(robot.commands) > 5)  # the scripted teleoperator is driving
+        assert call(robot.node, "/recorder/start") == "start: ok"
+        wait_for(lambda: session.status()["frames"] >= 20)
+        assert call(robot.node, "/recorder/save") == "save: ok"
+        # episode 1: started, thrown away, re-recorded through the control topic
+        control.publish(String(data="start"))
+        wait_for(lambda: session.status()["state"] == "recording" and session.status()["frames"] >= 5)
+        control.publish(String(data="rerecord"))
+        wait_for(lambda: session.stats.episodes_discarded == 1)
+        wait_for(lambda: session.status()["frames"] >= 10)
+        assert call(robot.node, "/recorder/save") == "save: ok"
+        assert "not recording" in call(robot.node, "/recorder/discard")
+        control.publish(String(data="stop"))
+        runner.join(30)
+        assert not runner.is_alive()
+    finally:
+        executor.shutdown(timeout_sec=2)
+        robot.node.destroy_node()
+        if rclpy.ok():
+            rclpy.shutdown()
+
+    stats = result["stats"]
+    assert stats.episodes_saved == 2 and stats.episodes_discarded == 1 and not stats.errors
+    assert any(s["state"] == "recording" for s in robot.statuses)  # /recorder/status was published
+    episodes = read_episodes(root, config.ai.data_store.format)
+    assert [e.index for e in episodes] == [0, 1] and len(episodes[0]) >= 20 and len(episodes[1]) >= 10
+    lower = np.array([j.lower for j in config.robot.joints], np.float32)
+    upper = np.array([j.upper for j in config.robot.joints], np.float32)
+    commands = np.stack(robot.commands)
+    published_states = np.stack([robot.state(c) for c in range(1, robot.count + 1)]).astype(np.float32)
+    for ep in episodes:
+        assert set(ep.task) == {"pick the cube"}
+        for t in range(len(ep)):
+            front = ep.images["front"][t]
+            value = int(front[0, 0, 0])
+            np.testing.assert_array_equal(front, pattern(value, *front.shape[:2]))  # a published image, intact
+            # the state is one the robot published, mapped back to the robot's joint order
+            assert np.min(np.abs(published_states - ep.state[t]).max(axis=1)) < 1e-6
+            # the action is one the teleoperator commanded, inside the joint limits
+            assert np.min(np.abs(commands - ep.action[t]).max(axis=1)) < 1e-6
+            assert np.all(ep.action[t] >= lower - 1e-6) and np.all(ep.action[t] <= upper + 1e-6)
+    assert stats.frames_dropped == 0 or set(stats.drop_reasons) <= {"clock behind"}
+
+
+def test_keyboard_teleop_moves_one_joint_inside_its_limits():
+    import rclpy
+
+    from joshua.ros.teleop import KeyboardTeleop
+
+    config = compose_system_config("record", [])
+    rclpy.init()
+    try:
+        teleop = KeyboardTeleop(config)
+        home = teleop.target(0.0)
+        assert teleop.handle_key("2") and teleop.handle_key("+")
+        moved = teleop.target(0.0)
+        assert moved[1] > home[1] and np.all(np.delete(moved, 1) == np.delete(home, 1))
+        for _ in range(500):
+            teleop.handle_key("-")
+        assert teleop.target(0.0)[1] == pytest.approx(config.robot.joints[1].lower)
+        assert teleop.handle_key("0") and np.all(teleop.target(0.0) == home)
+        assert not teleop.handle_key("x")  # not a teleop key: left for the recorder's controls
+        teleop.node.destroy_node()
+    finally:
+        rclpy.shutdown()

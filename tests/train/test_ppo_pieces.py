@@ -1,0 +1,87 @@
+"""GAE against a hand-computed case, the loss pieces, the Gaussian and the normaliser."""
+
+from __future__ import annotations
+
+import math
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from joshua.train.ppo.gae import compute_gae
+from joshua.train.ppo.loss import normalize_advantages, policy_loss, ppo_loss, value_loss
+from joshua.train.ppo.networks import ActorCritic, Normalizer, gaussian_entropy, gaussian_log_prob
+
+
+def test_gae_hand_computed():
+    g, lam = 0.9, 0.8
+    rewards = jnp.array([[1.0], [2.0], [3.0]])
+    values = jnp.array([[0.5], [1.0], [1.5]])
+    boot = jnp.array([2.0])
+    # no episode end: δ_t = r_t + γ V_{t+1} − V_t; A_t = δ_t + γλ A_{t+1}
+    d = [1 + g * 1.0 - 0.5, 2 + g * 1.5 - 1.0, 3 + g * 2.0 - 1.5]
+    a2 = d[2]
+    a1 = d[1] + g * lam * a2
+    a0 = d[0] + g * lam * a1
+    adv, target = compute_gae(rewards, values, boot, jnp.zeros((3, 1)), jnp.zeros((3, 1)), g, lam)
+    np.testing.assert_allclose(adv[:, 0], [a0, a1, a2], rtol=1e-6)
+    np.testing.assert_allclose(target, adv + values, rtol=1e-6)
+    # termination at t=1: no bootstrap from V_2 into step 1, no accumulation across it
+    dones = jnp.array([[0.0], [1.0], [0.0]])
+    adv, _ = compute_gae(rewards, values, boot, dones, jnp.zeros((3, 1)), g, lam)
+    e1 = 2 - 1.0
+    np.testing.assert_allclose(adv[:, 0], [d[0] + g * lam * e1, e1, d[2]], rtol=1e-6)
+    # truncation at t=1: the step carries no signal and nothing flows across it
+    adv, _ = compute_gae(rewards, values, boot, dones, jnp.array([[0.0], [1.0], [0.0]]), g, lam)
+    np.testing.assert_allclose(adv[:, 0], [d[0], 0.0, d[2]], rtol=1e-6)
+
+
+def test_policy_and_value_loss_clipping():
+    ratio = jnp.array([1.5, 0.5, 1.0])
+    adv = jnp.array([1.0, 1.0, -1.0])
+    # min(r·A, clip(r)·A): 1.2, 0.5, −1.0 → mean 0.2333, loss −0.2333
+    assert float(policy_loss(ratio, adv, 0.2)) == pytest.approx(-(1.2 + 0.5 - 1.0) / 3)
+    v, old, tgt = jnp.array([2.0]), jnp.array([1.0]), jnp.array([3.0])
+    assert float(value_loss(v, old, tgt, 0.2, clip=False)) == pytest.approx(0.5)
+    # clipped value 1.2 → (1.2 − 3)² = 3.24 > 1 → 0.5·3.24
+    assert float(value_loss(v, old, tgt, 0.2, clip=True)) == pytest.approx(1.62)
+
+
+def test_gaussian_and_advantage_normalisation():
+    mean, log_std = jnp.array([[0.0, 1.0]]), jnp.log(jnp.array([[1.0, 2.0]]))
+    x = jnp.array([[0.5, 0.0]])
+    expected = sum(-0.5 * ((xi - m) / s) ** 2 - math.log(s) - 0.5 * math.log(2 * math.pi)
+                   for xi, m, s in ((0.5, 0.0, 1.0), (0.0, 1.0, 2.0)))
+    assert float(gaussian_log_prob(x, mean, log_std)[0]) == pytest.approx(expected, rel=1e-6)
+    assert float(gaussian_entropy(log_std)[0]) == pytest.approx(
+        sum(math.log(s) + 0.5 * math.log(2 * math.pi * math.e) for s in (1.0, 2.0)), rel=1e-6)
+    adv = normalize_advantages(jnp.array([1.0, 2.0, 3.0, 6.0]))
+    assert float(adv.mean()) == pytest.approx(0.0, abs=1e-6) and float(adv.std()) == pytest.approx(1.0, rel=1e-4)
+
+
+def test_ppo_loss_at_old_policy_is_minus_advantage_mean_and_has_gradients():
+    net = ActorCritic(3, (16, 16))
+    params = net.init(jax.random.PRNGKey(0), jnp.zeros((1, 5)))
+    obs = jax.random.normal(jax.random.PRNGKey(1), (8, 5))
+    mean, log_std, value = net.apply(params, obs)
+    action = mean + 0.3
+    adv = jax.random.normal(jax.random.PRNGKey(2), (8,))
+    batch = {"obs": obs, "action": action, "logp": gaussian_log_prob(action, mean, log_std), "value": value,
+             "advantage": adv, "target": value}
+    loss, stats = ppo_loss(params, net.apply, batch, 0.2, False, 0.5, 0.0)
+    assert float(stats["loss/policy"]) == pytest.approx(-float(adv.mean()), abs=1e-5)  # ratio 1
+    assert float(stats["loss/value"]) == pytest.approx(0.0, abs=1e-8)
+    assert float(stats["loss/approx_kl"]) == pytest.approx(0.0, abs=1e-6)
+    grads = jax.grad(lambda p: ppo_loss(p, net.apply, batch, 0.2, False, 0.5, 0.01)[0])(params)
+    assert float(jnp.abs(grads["params"]["log_std"]).sum()) > 0
+
+
+def test_normalizer_matches_numpy():
+    rng = np.random.default_rng(0)
+    a, b = rng.normal(3.0, 2.0, (50, 4)), rng.normal(-1.0, 0.5, (70, 4))
+    norm = Normalizer.create(4).update(jnp.asarray(a)).update(jnp.asarray(b))
+    both = np.concatenate([a, b])
+    np.testing.assert_allclose(norm.mean, both.mean(0), rtol=1e-4)
+    np.testing.assert_allclose(norm.var, both.var(0), rtol=1e-3)
+    assert np.abs(np.asarray(norm(jnp.asarray(both))).mean(0)).max() < 1e-3

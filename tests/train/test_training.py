@@ -1,0 +1,91 @@
+"""Real PPO runs on the reach task (CPU, tiny): learning, checkpoints → PPO_POLICY, resume, video."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from joshua.config.compose import compose_system_config
+from joshua.models import Observation, build_model
+from joshua.proto import joshua_pb2
+from joshua.train import checkpoint as ckpt
+from joshua.train.ppo.networks import ActorCritic, Normalizer
+from joshua.train.trainer import run_training
+
+pytestmark = pytest.mark.slow
+
+# 64 envs × 16 steps per update; 16-step episodes, so every update ends one episode per env.
+TINY = ["task=reach", "backend.num_envs=64", "backend.num_steps=16", "backend.num_minibatches=4",
+        "backend.update_epochs=4", "backend.learning_rate=1e-3", "ai.training.task.episode_length=16",
+        "ai.training.task.physics_substeps=5", "ai.training.log_interval=1", "ai.training.save_interval=10"]
+
+
+@pytest.fixture(scope="module")
+def first_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("reach_run")
+    config = compose_system_config("train", TINY + [f"backend.total_timesteps={64 * 16 * 30}",
+                                                     f"ai.training.output_dir={out}"])
+    return run_training(config), out
+
+
+def test_tiny_reach_run_improves_return(first_run):
+    result, out = first_run
+    returns = [h["episode_return"] for h in result.history]
+    assert len(returns) == 30 and all(h["episodes"] == 64 for h in result.history)
+    first, last = np.mean(returns[:3]), np.mean(returns[-3:])
+    assert last > first + 0.25 * abs(first), f"return did not improve: {first:.2f} → {last:.2f}"
+    assert result.env_steps == 64 * 16 * 30
+    # checkpoints every 10 updates and at the end, `latest` → the last one
+    names = sorted(p.name for p in (out / "checkpoints").glob("step_*"))
+    assert names == [f"step_{64 * 16 * k:012d}" for k in (10, 20, 30)]
+    assert ckpt.find_checkpoint(out).name == names[-1]
+
+
+def test_checkpoint_loads_into_identical_actions(first_run):
+    result, out = first_run
+    meta = ckpt.load_metadata(out)
+    assert meta["task"] == "reach" and meta["env_steps"] == result.env_steps and meta["action_size"] == 7
+    state = ckpt.load_state(out)
+    net = ActorCritic(7, tuple(meta["network"]["hidden_sizes"]), meta["network"]["activation"])
+    norm = Normalizer(jnp.asarray(state["normalizer"]["mean"]), jnp.asarray(state["normalizer"]["var"]),
+                      jnp.asarray(state["normalizer"]["count"]))
+    model = build_model(joshua_pb2.ModelConfig(type=joshua_pb2.PPO_POLICY, checkpoint=str(out), action_dim=7))
+    rng = np.random.default_rng(0)
+    for _ in range(3):
+        q = np.array(meta["action_center"]) + rng.uniform(-0.3, 0.3, 7)
+        obs = Observation(joint_names=list(meta["joint_names"]), joint_positions=q,
+                          joint_velocities=rng.normal(0, 0.1, 7),
+                          extras={"target_position": rng.uniform([0.3, -0.2, 0.1], [0.5, 0.2, 0.3])})
+        x = model.builder(obs)
+        mean, _, _ = net.apply(state["params"], norm(jnp.asarray(x, jnp.float32)))
+        expected = np.clip(np.asarray(meta["action_center"]) + np.asarray(meta["action_scale"])
+                           * np.clip(np.asarray(mean), -1, 1), meta["ctrl_lower"], meta["ctrl_upper"])
+        np.testing.assert_allclose(model.forward(obs)["actions"], expected, atol=1e-5)
+
+
+def test_resume_continues_step_count_and_curve(first_run, tmp_path):
+    result, out = first_run
+    config = compose_system_config("train", TINY + [f"backend.total_timesteps={64 * 16 * 34}",
+                                                     f"ai.training.output_dir={tmp_path}", f"resume={out}",
+                                                     "viewer=video"])
+    resumed = run_training(config)
+    assert resumed.env_steps == 64 * 16 * 34
+    assert [h["env_steps"] for h in resumed.history] == [64 * 16 * k for k in range(31, 35)]
+    first_returns = [h["episode_return"] for h in result.history]
+    # the curve continues where it was, not from the untrained start
+    assert np.mean([h["episode_return"] for h in resumed.history]) > np.mean(first_returns[:3]) + 0.5 * (
+        np.mean(first_returns[-3:]) - np.mean(first_returns[:3]))
+    meta = json.loads((Path(resumed.checkpoint) / "metadata.json").read_text())
+    assert meta["update"] == 34
+    # optimiser state continued too (Adam's step count)
+    state = ckpt.load_state(resumed.checkpoint)
+    counts = [v for k, v in jax.tree_util.tree_flatten_with_path(state["opt_state"])[0]
+              if "count" in jax.tree_util.keystr(k)]
+    assert counts and int(np.asarray(counts[0])) == 34 * 4 * 4
+    # viewer=video headless → an mp4 of the final policy
+    assert resumed.videos and Path(resumed.videos[0]).stat().st_size > 1000
