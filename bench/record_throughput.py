@@ -219,7 +219,8 @@ def main(argv: list[str] | None = None) -> int:
     scratch = Path(args.root or tempfile.mkdtemp(prefix="joshua_bench_record_"))
     results = []
     try:
-        for name, fn in (("ours", run_ours), ("lerobot", run_lerobot)):
+        # LeRobot's pipeline first: ours changes one LeRobot function in-process (skip_noop_embedding)
+        for name, fn in (("lerobot", run_lerobot), ("ours", run_ours)):
             if args.only and args.only != name:
                 continue
             root = scratch / name
@@ -236,7 +237,7 @@ def main(argv: list[str] | None = None) -> int:
             shutil.rmtree(scratch, ignore_errors=True)
     results.append(idle_clock(args.fps, min(60.0, args.duration)))
     if not args.only:
-        ratio = results[0]["throughput_fps"] / results[1]["throughput_fps"]
+        ratio = results[1]["throughput_fps"] / results[0]["throughput_fps"]
         results.append({"pipeline": "ratio ours / lerobot (throughput)", "ratio": ratio})
     report = {
         "config": vars(args) | {"cameras": 2, "cpus": os.cpu_count(), "date": time.strftime("%Y-%m-%d %H:%M:%S UTC", time.gmtime())},

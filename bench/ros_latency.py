@@ -51,6 +51,7 @@ JOINT_TOPIC = "/bench/joint_states"
 ACTION_TOPIC = "/bench/action_commands"
 TRACE_TOPICS = {"node": "/joshua_inference/trace", "echo": "/bench_echo/trace"}
 IMAGE_SIZE = 224
+DEPTH = 1000  # reliable history of the action and trace topics, both ends
 
 
 def _env() -> None:
@@ -83,11 +84,14 @@ def node_config(rate: float, payload: str):
     model.enable_control = True
     model.output_topic = ACTION_TOPIC
     model.output_msg_type = "std_msgs/Float64MultiArray"
+    model.output_qos.depth = DEPTH  # a long stall must not drop actions (the pairing counts them)
     model.random_noise.noise_lower_bound, model.random_noise.noise_upper_bound = -1.0, 1.0
     model.input_topics.add(name=JOINT_TOPIC, msg_type="sensor_msgs/JointState", required=True)
     if payload == "cameras":
         for cam, topic in CAMERA_TOPICS.items():
-            config.robot.cameras.add(name=cam, topic=topic, width=IMAGE_SIZE, height=IMAGE_SIZE, encoding="rgb8")
+            config.robot.cameras.add(
+                name=cam, topic=topic, width=IMAGE_SIZE, height=IMAGE_SIZE, encoding="rgb8"
+            )
             model.input_topics.add(name=topic, msg_type="sensor_msgs/Image", required=True, camera=cam)
     config.run.name = "bench_ros_latency"
     return finalize(config)
@@ -111,8 +115,8 @@ def serve_echo(payload: str) -> int:
     from sensor_msgs.msg import Image, JointState
     from std_msgs.msg import Float64MultiArray, Header
 
-    from joshua.ros import qos as rosqos
     from joshua.proto import joshua_pb2
+    from joshua.ros import qos as rosqos
 
     stop = threading.Event()
     for sig in (signal.SIGINT, signal.SIGTERM):
@@ -121,8 +125,10 @@ def serve_echo(payload: str) -> int:
     rclpy.init(context=context)
     node = rclpy.create_node("bench_echo", context=context)
     sensor = rosqos.input_qos(joshua_pb2.TopicConfig(msg_type="sensor_msgs/JointState"))
-    reply = node.create_publisher(Float64MultiArray, ACTION_TOPIC, rosqos.command_qos())
-    trace = node.create_publisher(Header, "~/trace", 100)
+    reply = node.create_publisher(
+        Float64MultiArray, ACTION_TOPIC, rosqos.make_qos(None, best_effort=False, depth=DEPTH)
+    )
+    trace = node.create_publisher(Header, "~/trace", DEPTH)
     latest = {}
     zeros = [0.0] * len(JOINTS)
 
@@ -168,13 +174,16 @@ class Driver:
         self.node = rclpy.create_node("bench_driver", context=self.context)
         sensor_pub = rosqos.sensor_publisher_qos(2)  # what the sim robot publishes with
         self.joint_pub = self.node.create_publisher(JointState, JOINT_TOPIC, sensor_pub)
-        self.image_pubs = {n: self.node.create_publisher(Image, t, sensor_pub) for n, t in CAMERA_TOPICS.items()}
+        self.image_pubs = {
+            n: self.node.create_publisher(Image, t, sensor_pub) for n, t in CAMERA_TOPICS.items()
+        }
         self.lock = threading.Lock()
         self.actions: list[float] = []
-        self.traces: list[float] = []
-        self.node.create_subscription(Float64MultiArray, ACTION_TOPIC, self._on_action, rosqos.command_qos())
+        self.traces: list[tuple[float, float]] = []  # (observation stamp, receipt time)
+        reliable = rosqos.make_qos(None, best_effort=False, depth=DEPTH)
+        self.node.create_subscription(Float64MultiArray, ACTION_TOPIC, self._on_action, reliable)
         for topic in TRACE_TOPICS.values():
-            self.node.create_subscription(Header, topic, self._on_trace, 1000)
+            self.node.create_subscription(Header, topic, self._on_trace, reliable)
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
         self.spinner = threading.Thread(target=self.executor.spin, daemon=True)
@@ -183,8 +192,15 @@ class Driver:
         from joshua.ros import io as rosio
 
         self.rosio = rosio
-        self.images = {n: rosio.array_to_image_msg(rng.integers(0, 256, (IMAGE_SIZE, IMAGE_SIZE, 3), dtype=np.uint8), "rgb8") for n in CAMERA_TOPICS}
-        self.joint_msg = rosio.arrays_to_joint_state(JOINTS, np.zeros(len(JOINTS)), np.zeros(len(JOINTS)), np.zeros(len(JOINTS)))
+        self.images = {
+            n: rosio.array_to_image_msg(
+                rng.integers(0, 256, (IMAGE_SIZE, IMAGE_SIZE, 3), dtype=np.uint8), "rgb8"
+            )
+            for n in CAMERA_TOPICS
+        }
+        self.joint_msg = rosio.arrays_to_joint_state(
+            JOINTS, np.zeros(len(JOINTS)), np.zeros(len(JOINTS)), np.zeros(len(JOINTS))
+        )
 
     def _on_action(self, _msg) -> None:
         now = time.time()
@@ -192,8 +208,9 @@ class Driver:
             self.actions.append(now)
 
     def _on_trace(self, msg) -> None:
+        now = time.time()
         with self.lock:
-            self.traces.append(msg.stamp.sec + msg.stamp.nanosec * 1e-9)
+            self.traces.append((msg.stamp.sec + msg.stamp.nanosec * 1e-9, now))
 
     def reset(self) -> None:
         with self.lock:
@@ -247,9 +264,29 @@ class Driver:
         self.context.try_shutdown()
 
 
-def measure(driver: Driver, target: str, rate: float, payload: str, duration: float, warmup: float, tmp: Path) -> dict:
-    stats_file = tmp / f"{target}_{payload}_{int(rate)}.json"
-    cmd = [sys.executable, str(Path(__file__).resolve()), "--serve", target, "--rate", str(rate), "--payload", payload]
+def _cpu_seconds(pid: int) -> float:
+    """user + system CPU time of a process so far (Linux /proc)."""
+    try:
+        fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+        return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+    except (OSError, IndexError, ValueError):
+        return float("nan")
+
+
+def run_segment(
+    driver: Driver, target: str, rate: float, payload: str, seconds: float, warmup: float, stats_file: Path
+) -> dict:
+    """Start the target, warm up, measure `seconds`, stop it. Raw samples, not yet summarised."""
+    cmd = [
+        sys.executable,
+        str(Path(__file__).resolve()),
+        "--serve",
+        target,
+        "--rate",
+        str(rate),
+        "--payload",
+        payload,
+    ]
     if target == "node":
         cmd += ["--stats-out", str(stats_file)]
     proc = subprocess.Popen(cmd, cwd=ROOT)
@@ -259,7 +296,10 @@ def measure(driver: Driver, target: str, rate: float, payload: str, duration: fl
         driver.drive(rate, payload, warmup)
         time.sleep(0.2)
         driver.reset()
-        sent = driver.drive(rate, payload, duration)
+        load = os.getloadavg()[0]
+        cpu0, t0 = _cpu_seconds(proc.pid), time.monotonic()
+        sent = driver.drive(rate, payload, seconds)
+        cpu1, t1 = _cpu_seconds(proc.pid), time.monotonic()
         time.sleep(max(0.5, 5 * (1.0 / rate)))
         with driver.lock:
             actions, traces = list(driver.actions), list(driver.traces)
@@ -270,61 +310,111 @@ def measure(driver: Driver, target: str, rate: float, payload: str, duration: fl
         except subprocess.TimeoutExpired:
             proc.kill()
             proc.wait()
-    # Traces carry the stamp of the observation each action came from; keep those of this window.
+    # The k-th action pairs with the k-th trace (same publisher thread, reliable, deep history).
+    # Should the counts still differ, the trace's own arrival (one publish later) is the endpoint.
+    aligned = len(actions) == len(traces)
     first, last = (sent[0] - 1e-6, sent[-1] + 1e-6) if sent else (0.0, 0.0)
-    pairs = [(a, t) for a, t in zip(actions, traces, strict=False) if first <= t <= last]
-    lat = np.array([a - t for a, t in pairs]) * 1e3
+    if aligned:
+        pairs = [(a, stamp) for a, (stamp, _) in zip(actions, traces, strict=True) if first <= stamp <= last]
+    else:
+        pairs = [(arrival, stamp) for stamp, arrival in traces if first <= stamp <= last]
+    stats = json.loads(stats_file.read_text()) if stats_file.exists() else None
+    return {
+        "sent": len(sent),
+        "latencies_ms": [(a - t) * 1e3 for a, t in pairs],
+        "aligned": aligned,
+        "cpu_percent": 100.0 * (cpu1 - cpu0) / (t1 - t0),
+        "load_1min": load,
+        "node_stats": stats,
+    }
+
+
+def summarise(target: str, rate: float, payload: str, parts: list[dict]) -> dict:
+    lat = np.array([x for p in parts for x in p["latencies_ms"]])
+    sent = sum(p["sent"] for p in parts)
     period_ms = 1e3 / rate
     result = {
         "target": target,
         "rate_hz": rate,
         "payload": payload,
-        "sent": len(sent),
-        "actions": len(actions),
-        "traces": len(traces),
-        "paired": len(pairs),
-        "missed": len(sent) - len(pairs),
+        "segments": len(parts),
+        "sent": sent,
+        "paired": int(lat.size),
+        "missed": sent - int(lat.size),
         "late": int(np.sum(lat > period_ms)) if lat.size else 0,
+        "cpu_percent": round(float(np.mean([p["cpu_percent"] for p in parts])), 1),
+        "load_1min": round(float(np.mean([p["load_1min"] for p in parts])), 2),
+        "endpoint": "action" if all(p["aligned"] for p in parts) else "trace (action/trace counts differed)",
     }
     if lat.size:
         for q in (50, 95, 99):
             result[f"p{q}_ms"] = round(float(np.percentile(lat, q)), 3)
         result["max_ms"] = round(float(lat.max()), 3)
         result["mean_ms"] = round(float(lat.mean()), 3)
-    if stats_file.exists():
-        result["node_stats"] = json.loads(stats_file.read_text())
+    stats = [p["node_stats"] for p in parts if p["node_stats"]]
+    if stats:
+        result["node_stats"] = stats
     return result
+
+
+def measure_pair(
+    driver: Driver,
+    rate: float,
+    payload: str,
+    duration: float,
+    warmup: float,
+    tmp: Path,
+    segments: int,
+    targets: list[str],
+) -> list[dict]:
+    """echo and node alternate in `segments` slices of duration/segments each, so a change in the
+    machine's background load hits both alike; each target gets `duration` seconds in total."""
+    parts: dict[str, list[dict]] = {t: [] for t in targets}
+    for k in range(segments):
+        for target in targets:
+            stats_file = tmp / f"{target}_{payload}_{int(rate)}_{k}.json"
+            parts[target].append(
+                run_segment(driver, target, rate, payload, duration / segments, warmup, stats_file)
+            )
+    return [summarise(t, rate, payload, parts[t]) for t in targets]
 
 
 def markdown(results: list[dict], meta: dict) -> str:
     lines = [
-        f"Run {meta['date']} on {meta['machine']} (load average at start {meta['loadavg_start']}, at end {meta['loadavg_end']}); "
-        f"{meta['duration_s']:g} s measured per row after {meta['warmup_s']:g} s warm-up.",
+        f"Run {meta['date']} on {meta['machine']}; {meta['duration_s']:g} s measured per row "
+        f"({meta['segments']} alternating echo/node segments, each after {meta['warmup_s']:g} s warm-up); "
+        f"1-min load average at start {meta['loadavg_start']}, at end {meta['loadavg_end']}.",
         "",
-        "| rate | payload | target | sent | missed | late (>1 period) | p50 ms | p95 ms | p99 ms | max ms | p99 / echo p99 |",
-        "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
+        "| rate | payload | target | sent | missed | late (>1 period) | p50 ms | p95 ms | p99 ms | max ms | CPU % | load | p99 / echo p99 |",
+        "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
     ]
     echo = {(r["rate_hz"], r["payload"]): r for r in results if r["target"] == "echo"}
     for r in results:
         base = echo.get((r["rate_hz"], r["payload"]))
         ratio = ""
-        if r["target"] == "node" and base and base.get("p99_ms"):
-            ratio = f"{r.get('p99_ms', float('nan')) / base['p99_ms']:.2f}×"
+        if r["target"] == "node" and base and base.get("p99_ms") and r.get("p99_ms"):
+            ratio = f"{r['p99_ms'] / base['p99_ms']:.2f}×"
         lines.append(
             f"| {r['rate_hz']:g} Hz | {r['payload']} | {r['target']} | {r['sent']} | {r['missed']} | {r['late']} | "
-            f"{r.get('p50_ms', '-')} | {r.get('p95_ms', '-')} | {r.get('p99_ms', '-')} | {r.get('max_ms', '-')} | {ratio} |"
+            f"{r.get('p50_ms', '-')} | {r.get('p95_ms', '-')} | {r.get('p99_ms', '-')} | {r.get('max_ms', '-')} | "
+            f"{r['cpu_percent']} | {r['load_1min']} | {ratio} |"
         )
     return "\n".join(lines) + "\n"
 
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--duration", type=float, default=60.0, help="measured seconds per (rate, payload, target)")
-    parser.add_argument("--warmup", type=float, default=3.0, help="unmeasured seconds before each measurement")
+    parser.add_argument(
+        "--duration", type=float, default=60.0, help="measured seconds per (rate, payload, target)"
+    )
+    parser.add_argument("--warmup", type=float, default=2.0, help="unmeasured seconds before each segment")
+    parser.add_argument("--segments", type=int, default=4, help="alternating echo/node slices per row")
     parser.add_argument("--rates", default="30,100,200", help="comma-separated control rates (Hz)")
     parser.add_argument("--payloads", default="joints,cameras", help="joints, cameras")
     parser.add_argument("--targets", default="echo,node", help="echo, node")
-    parser.add_argument("--out", default="outputs/bench_ros/latency.json", help="JSON results (a .md table beside it)")
+    parser.add_argument(
+        "--out", default="outputs/bench_ros/latency.json", help="JSON results (a .md table beside it)"
+    )
     parser.add_argument("--serve", choices=["echo", "node"], help=argparse.SUPPRESS)
     parser.add_argument("--rate", type=float, default=30.0, help=argparse.SUPPRESS)
     parser.add_argument("--payload", default="joints", help=argparse.SUPPRESS)
@@ -346,6 +436,7 @@ def main(argv: list[str] | None = None) -> int:
         "loadavg_start": " ".join(f"{x:.2f}" for x in os.getloadavg()),
         "duration_s": args.duration,
         "warmup_s": args.warmup,
+        "segments": args.segments,
         "rmw": os.environ.get("RMW_IMPLEMENTATION"),
         "ros_domain_id": os.environ.get("ROS_DOMAIN_ID"),
     }
@@ -354,10 +445,19 @@ def main(argv: list[str] | None = None) -> int:
     try:
         for payload in args.payloads.split(","):
             for rate in (float(r) for r in args.rates.split(",")):
-                for target in args.targets.split(","):
-                    result = measure(driver, target, rate, payload, args.duration, args.warmup, tmp)
+                pair = measure_pair(
+                    driver,
+                    rate,
+                    payload,
+                    args.duration,
+                    args.warmup,
+                    tmp,
+                    args.segments,
+                    args.targets.split(","),
+                )
+                for result in pair:
                     results.append(result)
-                    print(json.dumps(result), flush=True)
+                    print(json.dumps({k: v for k, v in result.items() if k != "node_stats"}), flush=True)
     finally:
         driver.close()
     meta["loadavg_end"] = " ".join(f"{x:.2f}" for x in os.getloadavg())

@@ -2,7 +2,7 @@
 # Every key below `hydra` mirrors a SystemConfig field; see docs/config.md.
 defaults:
   - robot: sim_arm
-  - model@ai.model: random_noise
+  - model: random_noise        # conf/model/*.yaml, package ai.model
   - _self_
 
 operation_mode: AI_INFERENCE

@@ -1,3 +1,4 @@
+# @package ai.model
 # RandomNoise: uniform actions in [noise_lower_bound, noise_upper_bound]; validates the pipeline.
 _target_: joshua.models.random_noise.RandomNoiseModel
 type: RANDOM_NOISE

@@ -1,3 +1,4 @@
+# @package ai.model
 # SmolVLA (LeRobot's vision-language-action policy): cameras + joint state + task text → action chunks.
 # Run: python infer.py model=smolvla ai.model.checkpoint=<pretrained_model dir>   (docs/smolvla.md)
 # The checkpoint is a local folder (lerobot-train's .../checkpoints/last/pretrained_model, or one from

@@ -36,6 +36,7 @@ the node keeps cycling. SIGINT/SIGTERM stop `run_node` within a second and print
 from __future__ import annotations
 
 import collections
+import contextlib
 import itertools
 import logging
 import os
@@ -68,7 +69,7 @@ TRAJECTORY = "trajectory_msgs/JointTrajectory"
 JOINT_STATE = "sensor_msgs/JointState"
 DIAGNOSTICS_TOPIC = "/diagnostics"
 DEFAULT_NODE_NAME = "joshua_inference"
-LATENCY_WINDOW = 100_000   # cycles kept for the summary's percentiles
+LATENCY_WINDOW = 100_000  # cycles kept for the summary's percentiles
 DIAGNOSTICS_WINDOW = 1_000  # cycles the 1 Hz diagnostics percentiles cover
 
 try:  # the node class needs rclpy; the module stays importable (docs, type checks) without it
@@ -104,9 +105,9 @@ class InputSpec:
 
     topic: str
     msg_type: str
-    kind: str            # image | compressed | joints | text
+    kind: str  # image | compressed | joints | text
     required: bool
-    name: str            # camera name for images; topic otherwise
+    name: str  # camera name for images; topic otherwise
     config: joshua_pb2.TopicConfig
 
 
@@ -213,9 +214,13 @@ class InferenceNode(_Node):
             profile = rosqos.input_qos(spec.config)
             callback = self._make_callback(spec)
             if self._cycle_node is not None and spec.topic == self.trigger_topic:
-                self._cycle_node.create_subscription(msg_cls, spec.topic, self._make_trigger(callback), profile)
+                self._cycle_node.create_subscription(
+                    msg_cls, spec.topic, self._make_trigger(callback), profile
+                )
             else:
-                self.create_subscription(msg_cls, spec.topic, callback, profile, callback_group=self._inputs_group)
+                self.create_subscription(
+                    msg_cls, spec.topic, callback, profile, callback_group=self._inputs_group
+                )
             log.debug("subscribed %s (%s, %s)", spec.topic, spec.msg_type, rosqos.describe(profile))
 
         self._publisher = None
@@ -466,7 +471,9 @@ class InferenceNode(_Node):
         if trigger_stamp is not None:
             self.stats.input_latencies.append(max(0.0, self.now() - trigger_stamp))
         if self._trace_pub is not None:
-            self._trace_pub.publish(self._header(stamp=rosio.to_stamp(trigger_stamp or 0.0), frame_id=str(self.stats.cycles)))
+            self._trace_pub.publish(
+                self._header(stamp=rosio.to_stamp(trigger_stamp or 0.0), frame_id=str(self.stats.cycles))
+            )
         if self._state != "running":
             log.info("inputs fresh again: cycling")
         self._state = "running"
@@ -486,16 +493,29 @@ class InferenceNode(_Node):
     def _model_error(self, err: BaseException) -> None:
         self._problem(f"model error: {type(err).__name__}", level="error", exc=err)
 
-    def _problem(self, reason: str, level: str = "warning", detail: Any = None, exc: BaseException | None = None) -> None:
+    def _problem(
+        self, reason: str, level: str = "warning", detail: Any = None, exc: BaseException | None = None
+    ) -> None:
         changed = reason != self._last_problem
         self._last_problem = reason
         self._state = "error" if level == "error" else "skipping"
         held = self._throttle(f"problem:{reason}")
         if held is not None:
             more = f" (+{held} more)" if held else ""
-            extra = f" ages_ms={ {k: round(v, 1) for k, v in detail.items()} }" if isinstance(detail, dict) else ""
+            extra = (
+                f" ages_ms={ {k: round(v, 1) for k, v in detail.items()} }"
+                if isinstance(detail, dict)
+                else ""
+            )
             if exc is not None:
-                log.error("cycle %d: %s: %s%s", self.stats.cycles, reason, exc, more, exc_info=exc if not held else None)
+                log.error(
+                    "cycle %d: %s: %s%s",
+                    self.stats.cycles,
+                    reason,
+                    exc,
+                    more,
+                    exc_info=exc if not held else None,
+                )
             elif "no message yet" in reason:
                 log.info("cycle skipped, no motion: %s%s", reason, more)
             else:
@@ -534,9 +554,11 @@ class InferenceNode(_Node):
     def publish_diagnostics(self) -> None:
         from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 
-        level = {"running": DiagnosticStatus.OK, "starting": DiagnosticStatus.OK, "stopped": DiagnosticStatus.OK}.get(
-            self._state, DiagnosticStatus.ERROR if self._state == "error" else DiagnosticStatus.WARN
-        )
+        level = {
+            "running": DiagnosticStatus.OK,
+            "starting": DiagnosticStatus.OK,
+            "stopped": DiagnosticStatus.OK,
+        }.get(self._state, DiagnosticStatus.ERROR if self._state == "error" else DiagnosticStatus.WARN)
         stats = self.stats
         counters = {
             "cycles": stats.cycles,
@@ -564,10 +586,8 @@ class InferenceNode(_Node):
         )
         msg = DiagnosticArray(status=[status])
         msg.header.stamp = self.get_clock().now().to_msg()
-        try:
+        with contextlib.suppress(Exception):  # the context may be shutting down
             self._diag_pub.publish(msg)
-        except Exception:  # the context may be shutting down
-            pass
 
     def queue_length(self) -> int:
         with self._queue_lock:
@@ -585,11 +605,23 @@ class _SimProcess:
     def __init__(self, config: joshua_pb2.SystemConfig):
         from joshua.config import save_pbtxt
 
-        out = Path(config.run.output_dir) if config.run.output_dir else Path(tempfile.mkdtemp(prefix="joshua_sim_"))
+        out = (
+            Path(config.run.output_dir)
+            if config.run.output_dir
+            else Path(tempfile.mkdtemp(prefix="joshua_sim_"))
+        )
         out.mkdir(parents=True, exist_ok=True)
         path = out / "sim_robot_config.pbtxt"
         save_pbtxt(config, path)
-        command = [sys.executable, "-m", "joshua.ros.sim_robot", "--config", str(path), "--parent-pid", str(os.getpid())]
+        command = [
+            sys.executable,
+            "-m",
+            "joshua.ros.sim_robot",
+            "--config",
+            str(path),
+            "--parent-pid",
+            str(os.getpid()),
+        ]
         if config.run.output_dir:
             command += ["--video", str(out / "sim_front.mp4")]
         self.log_path = out / "sim_robot.log"
@@ -597,7 +629,9 @@ class _SimProcess:
         log.info("starting the simulated robot (python -m joshua.ros.sim_robot; log: %s)", self.log_path)
         # Its own session: Ctrl-C reaches this process only, which stops the node first and then the
         # sim (SIGTERM); the sim also exits by itself if this process dies (--parent-pid).
-        self.proc = subprocess.Popen(command, stdout=self._log, stderr=subprocess.STDOUT, start_new_session=True)
+        self.proc = subprocess.Popen(
+            command, stdout=self._log, stderr=subprocess.STDOUT, start_new_session=True
+        )
 
     def alive(self) -> bool:
         return self.proc.poll() is None
@@ -631,7 +665,9 @@ def _install_signal_handlers(stop: threading.Event, received: dict) -> dict:
     return previous
 
 
-def _wait_for_inputs(node: InferenceNode, stop: threading.Event, timeout_s: float, sim: _SimProcess | None) -> bool:
+def _wait_for_inputs(
+    node: InferenceNode, stop: threading.Event, timeout_s: float, sim: _SimProcess | None
+) -> bool:
     deadline = time.monotonic() + timeout_s
 
     def ready(topic: str) -> bool:
@@ -676,7 +712,13 @@ def run_node(
     try:
         if config.run.with_sim:
             sim = _SimProcess(config)
-        node = InferenceNode(config, model=model, context=context, publish_trace=publish_trace, max_cycles=config.run.max_cycles)
+        node = InferenceNode(
+            config,
+            model=model,
+            context=context,
+            publish_trace=publish_trace,
+            max_cycles=config.run.max_cycles,
+        )
         stats = node.stats
         executor = SingleThreadedExecutor(context=context)
         executor.add_node(node)
@@ -695,16 +737,17 @@ def run_node(
         )
         if sim is not None and node.required:
             log.info("waiting for the simulated robot's %s", ", ".join(node.required))
-            if not _wait_for_inputs(node, stop, ready_timeout_s, sim):
-                if not stop.is_set():
-                    log.error("no input from the simulated robot (see %s)", sim.log_path)
-                    stop.set()
+            if not _wait_for_inputs(node, stop, ready_timeout_s, sim) and not stop.is_set():
+                log.error("no input from the simulated robot (see %s)", sim.log_path)
+                stop.set()
         if not stop.is_set():
             node.start()
             deadline = time.monotonic() + config.run.duration_s if config.run.duration_s else float("inf")
             while not stop.is_set() and not node.done.is_set() and time.monotonic() < deadline:
                 if sim is not None and not sim.alive():
-                    log.error("the simulated robot exited (code %s; see %s)", sim.proc.returncode, sim.log_path)
+                    log.error(
+                        "the simulated robot exited (code %s; see %s)", sim.proc.returncode, sim.log_path
+                    )
                     break
                 stop.wait(min(0.05, max(0.0, deadline - time.monotonic())))
     finally:

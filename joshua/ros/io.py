@@ -115,12 +115,18 @@ def image_msg_to_array(msg: Any, *, to_rgb: bool = True) -> np.ndarray:
     data = msg.data
     size = len(data)
     if size != step * height:
-        raise MessageError(f"data has {size} bytes, expected step*height = {step}*{height} = {step * height} ({encoding})")
+        raise MessageError(
+            f"data has {size} bytes, expected step*height = {step}*{height} = {step * height} ({encoding})"
+        )
     buffer = np.frombuffer(data, dtype=np.uint8)
     if step != row_bytes:  # padded rows
         buffer = buffer.reshape(height, step)[:, :row_bytes]
     wire = dtype.newbyteorder(">" if msg.is_bigendian else "<") if dtype.itemsize > 1 else dtype
-    array = np.ascontiguousarray(buffer).view(wire).reshape((height, width, channels) if channels > 1 else (height, width))
+    array = (
+        np.ascontiguousarray(buffer)
+        .view(wire)
+        .reshape((height, width, channels) if channels > 1 else (height, width))
+    )
     if wire.byteorder not in ("=", "|") and (wire.byteorder == ">") != _HOST_BIG_ENDIAN:
         array = array.astype(dtype)
     if encoding in ("bgr8", "bgra8"):
@@ -135,7 +141,9 @@ def array_to_image_msg(array: np.ndarray, encoding: str, stamp: Any = None, fram
     from sensor_msgs.msg import Image
 
     if encoding not in IMAGE_ENCODINGS:
-        raise MessageError(f"unsupported image encoding {encoding!r}; supported: {', '.join(IMAGE_ENCODINGS)}")
+        raise MessageError(
+            f"unsupported image encoding {encoding!r}; supported: {', '.join(IMAGE_ENCODINGS)}"
+        )
     channels, dtype = IMAGE_ENCODINGS[encoding]
     array = np.asarray(array)
     if channels == 1:
@@ -242,7 +250,9 @@ def _decode_compressed_depth(data: bytes, fmt: str) -> np.ndarray:
     return depth
 
 
-def array_to_compressed_image_msg(array: np.ndarray, fmt: str = "jpeg", stamp: Any = None, frame_id: str = "", quality: int = 90):
+def array_to_compressed_image_msg(
+    array: np.ndarray, fmt: str = "jpeg", stamp: Any = None, frame_id: str = "", quality: int = 90
+):
     """numpy (RGB / grey uint8, or uint16 for png) → sensor_msgs/CompressedImage."""
     from PIL import Image as PILImage
     from sensor_msgs.msg import CompressedImage
@@ -316,7 +326,9 @@ class JointOrder:
         position = {name: i for i, name in enumerate(key)}
         missing = [name for name in self.joint_names if name not in position]
         if missing:
-            raise MessageError(f"JointState lacks joints {missing} (has {list(key)}; robot has {self.joint_names})")
+            raise MessageError(
+                f"JointState lacks joints {missing} (has {list(key)}; robot has {self.joint_names})"
+            )
         index = np.array([position[name] for name in self.joint_names], dtype=np.intp)
         in_order = len(key) == len(self.joint_names) and bool(np.all(index == np.arange(len(index))))
         self._key, self._index = key, (None if in_order else index)
@@ -419,7 +431,8 @@ def chunk_to_joint_trajectory(
         raise MessageError(f"trajectory has {chunk.shape[1]} values per point for {len(joint_names)} joints")
     msg = JointTrajectory(header=_header(stamp, frame_id), joint_names=list(joint_names))
     msg.points = [
-        JointTrajectoryPoint(positions=row, time_from_start=_duration((i + 1) * dt)) for i, row in enumerate(chunk)
+        JointTrajectoryPoint(positions=row, time_from_start=_duration((i + 1) * dt))
+        for i, row in enumerate(chunk)
     ]
     return msg
 
@@ -431,7 +444,9 @@ def joint_trajectory_to_arrays(msg: Any, joint_names: Sequence[str]) -> tuple[np
     for i, point in enumerate(msg.points):
         positions = np.array(point.positions, dtype=np.float64)
         if positions.shape[0] != len(msg.joint_names):
-            raise MessageError(f"trajectory point {i} has {positions.shape[0]} positions for {len(msg.joint_names)} joints")
+            raise MessageError(
+                f"trajectory point {i} has {positions.shape[0]} positions for {len(msg.joint_names)} joints"
+            )
         rows.append(positions if order is None else positions[order])
         times.append(point.time_from_start.sec + point.time_from_start.nanosec * 1e-9)
     if not rows:

@@ -33,7 +33,9 @@ def make_qos(config: QosConfig | None, *, best_effort: bool, depth: int):
     else:
         reliability = ReliabilityPolicy.BEST_EFFORT if best_effort else ReliabilityPolicy.RELIABLE
     durability = (
-        DurabilityPolicy.TRANSIENT_LOCAL if config.durability == QosConfig.TRANSIENT_LOCAL else DurabilityPolicy.VOLATILE
+        DurabilityPolicy.TRANSIENT_LOCAL
+        if config.durability == QosConfig.TRANSIENT_LOCAL
+        else DurabilityPolicy.VOLATILE
     )
     return QoSProfile(
         history=HistoryPolicy.KEEP_LAST,

@@ -116,7 +116,9 @@ class SimRobot:
         self.ctrl_lower = np.where(limited, ranges[:, 0], -np.inf)
         self.ctrl_upper = np.where(limited, ranges[:, 1], np.inf)
         self.keyframe = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_KEY, keyframe) if keyframe else -1
-        self.default_positions = None if default_positions is None else np.asarray(default_positions, dtype=np.float64)
+        self.default_positions = (
+            None if default_positions is None else np.asarray(default_positions, dtype=np.float64)
+        )
         self.reset()
 
     @property
@@ -131,7 +133,9 @@ class SimRobot:
             mujoco.mj_resetData(self.model, self.data)
             if self.default_positions is not None:
                 self.data.qpos[self.qpos_adr] = self.default_positions
-        self.data.ctrl[self.actuators] = np.clip(self.data.qpos[self.qpos_adr], self.ctrl_lower, self.ctrl_upper)
+        self.data.ctrl[self.actuators] = np.clip(
+            self.data.qpos[self.qpos_adr], self.ctrl_lower, self.ctrl_upper
+        )
         mujoco.mj_forward(self.model, self.data)
 
     def set_targets(self, positions: np.ndarray) -> np.ndarray:
@@ -149,7 +153,9 @@ class SimRobot:
         return np.array(self.data.ctrl[self.actuators])
 
     def step(self, n: int = 1) -> None:
-        self.mujoco.mj_step(self.model, self.data, nstep=n) if n > 1 else self.mujoco.mj_step(self.model, self.data)
+        self.mujoco.mj_step(self.model, self.data, nstep=n) if n > 1 else self.mujoco.mj_step(
+            self.model, self.data
+        )
 
     def positions(self) -> np.ndarray:
         return np.array(self.data.qpos[self.qpos_adr])
@@ -279,7 +285,7 @@ class SimRobotNode(_Node):
         self._lock = threading.Lock()
         self._trajectory: _Trajectory | None = None
         self._stop = threading.Event()
-        self.ready = threading.Event()    # set after the first joint state is published
+        self.ready = threading.Event()  # set after the first joint state is published
         self.commands_received = 0
         self.commands_rejected = 0
         self.frames_published = 0
@@ -289,7 +295,9 @@ class SimRobotNode(_Node):
         from sensor_msgs.msg import CompressedImage, Image, JointState
         from trajectory_msgs.msg import JointTrajectory
 
-        self._joint_pub = self.create_publisher(JointState, robot.joint_state_topic or "/joint_states", rosqos.sensor_publisher_qos(5))
+        self._joint_pub = self.create_publisher(
+            JointState, robot.joint_state_topic or "/joint_states", rosqos.sensor_publisher_qos(5)
+        )
         self._camera_pubs = {}
         for cam in self.cameras:
             compressed = (cam.encoding or "rgb8").lower() in COMPRESSED_ENCODINGS
@@ -301,7 +309,9 @@ class SimRobotNode(_Node):
         self.create_subscription(
             rosio.message_class(self.command_type), command_topic, self._on_command, rosqos.command_qos()
         )
-        self.create_subscription(JointTrajectory, "~/joint_trajectory", self._on_trajectory, rosqos.command_qos())
+        self.create_subscription(
+            JointTrajectory, "~/joint_trajectory", self._on_trajectory, rosqos.command_qos()
+        )
         log.info(
             "sim robot %s: %s, %d joints, cameras %s, commands %s on %s",
             robot.name,
@@ -372,10 +382,18 @@ class SimRobotNode(_Node):
             renderers[cam.name] = sim.make_renderer(cam.width or 128, cam.height or 128)
             sim.render(renderers[cam.name], cam.name)  # the first frame compiles shaders (~0.1 s)
             next_frame[cam.name] = 0.0
-        front = next((c for c in self.cameras if c.name == "front"), self.cameras[0] if self.cameras else None)
+        front = next(
+            (c for c in self.cameras if c.name == "front"), self.cameras[0] if self.cameras else None
+        )
         if self.video_path and front is not None:
             try:
-                video = _VideoWriter(self.video_path, front.width or 128, front.height or 128, front.fps or 30, self.video_seconds)
+                video = _VideoWriter(
+                    self.video_path,
+                    front.width or 128,
+                    front.height or 128,
+                    front.fps or 30,
+                    self.video_seconds,
+                )
             except Exception as err:
                 log.warning("no video: %s", err)
         start = time.monotonic()
@@ -434,7 +452,9 @@ class SimRobotNode(_Node):
             msg = rosio.array_to_compressed_image_msg(image, encoding, stamp=stamp, frame_id=frame_id)
         else:
             if encoding == "mono8":
-                image = (image.astype(np.float32) @ np.array([0.299, 0.587, 0.114], dtype=np.float32)).astype(np.uint8)
+                image = (image.astype(np.float32) @ np.array([0.299, 0.587, 0.114], dtype=np.float32)).astype(
+                    np.uint8
+                )
             msg = rosio.array_to_image_msg(image, cam.encoding or "rgb8", stamp=stamp, frame_id=frame_id)
         self._camera_pubs[cam.name].publish(msg)
         self.frames_published += 1
@@ -479,12 +499,16 @@ def _load_config(args: argparse.Namespace) -> joshua_pb2.SystemConfig:
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description="The simulated MuJoCo robot on ROS 2.")
     parser.add_argument("--config", help="SystemConfig .pbtxt (default: conf/infer.yaml + overrides)")
-    parser.add_argument("--duration", type=float, default=0.0, help="seconds to run (0 = until Ctrl-C / SIGTERM)")
+    parser.add_argument(
+        "--duration", type=float, default=0.0, help="seconds to run (0 = until Ctrl-C / SIGTERM)"
+    )
     parser.add_argument("--rate", type=float, default=100.0, help="joint state rate (Hz)")
     parser.add_argument("--video", help="write the front camera to this mp4")
     parser.add_argument("--video-seconds", type=float, default=20.0, help="longest video (s)")
     parser.add_argument("--no-render", action="store_true", help="joint states only, no cameras")
-    parser.add_argument("--shadows", action="store_true", help="render shadows and 4x multisampling (slow in software GL)")
+    parser.add_argument(
+        "--shadows", action="store_true", help="render shadows and 4x multisampling (slow in software GL)"
+    )
     parser.add_argument("--parent-pid", type=int, default=0, help="exit when this process is gone")
     parser.add_argument("overrides", nargs="*", help="Hydra overrides (without --config)")
     args = parser.parse_args(argv)

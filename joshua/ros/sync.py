@@ -25,10 +25,10 @@ from typing import Any
 
 @dataclass(frozen=True)
 class Entry:
-    value: Any          # decoded payload (numpy arrays, text, ...)
-    stamp: float        # header stamp (s) if the message had one, else the receipt time
-    received: float     # receipt time (s, same clock as stamp)
-    count: int          # messages accepted on this topic so far
+    value: Any  # decoded payload (numpy arrays, text, ...)
+    stamp: float  # header stamp (s) if the message had one, else the receipt time
+    received: float  # receipt time (s, same clock as stamp)
+    count: int  # messages accepted on this topic so far
     has_header_stamp: bool = True
 
     def age(self, now: float) -> float:

@@ -103,12 +103,13 @@ def test_wrong_value_type_is_named():
         ("ai.model.random_noise.noise_lower_bound=2", r"noise_lower_bound 2.0 > noise_upper_bound 1.0"),
         ("ai.model.action_dim=3", r"ai\.model\.action_dim = 3 but robot\.joints has 7"),
         ("ai.model.output_msg_type=std_msgs/Bogus", r"output_msg_type 'std_msgs/Bogus' is not supported"),
-        ("ai.model.trigger=ON_MESSAGE", r"trigger_topic is required when trigger is ON_MESSAGE"),
+        ("ai.model.trigger=ON_MESSAGE;ai.model.trigger_topic=", r"trigger_topic is required when trigger is ON_MESSAGE"),
+        ("ai.model.trigger=ON_MESSAGE;ai.model.trigger_topic=/cam", r"trigger_topic '/cam' is not one of ai\.model\.input_topics"),
     ],
 )
 def test_out_of_range_values_say_which_and_why(override, expected):
     with pytest.raises(ConfigError, match=expected):
-        compose_system_config("infer", [override])
+        compose_system_config("infer", override.split(";"))
 
 
 def test_missing_required_fields_are_named():

@@ -220,7 +220,7 @@ def test_hydra_config_composes_and_dry_runs(checkpoint):
     config = compose_system_config(
         "infer",
         [
-            "model@ai.model=smolvla",
+            "model=smolvla",
             f"ai.model.checkpoint={checkpoint}",
             "run.dry_run=true",
             "run.max_cycles=3",
@@ -247,7 +247,7 @@ def test_dry_run_preset_runs_with_a_tiny_checkpoint(checkpoint, repo_root):
 
 def test_unknown_smolvla_field_is_a_config_error():
     with pytest.raises(ConfigError, match=r"ai\.model\.smolvla\.camra_map.*did you mean \"camera_map\""):
-        compose_system_config("infer", ["model@ai.model=smolvla", "+ai.model.smolvla.camra_map={}"])
+        compose_system_config("infer", ["model=smolvla", "+ai.model.smolvla.camra_map={}"])
 
 
 def test_bench_runs_on_the_cpu(tmp_path):
@@ -288,7 +288,7 @@ def test_infer_end_to_end_against_the_simulated_robot(checkpoint):
     config = compose_system_config(
         "infer",
         [
-            "model@ai.model=smolvla",
+            "model=smolvla",
             f"ai.model.checkpoint={checkpoint}",
             "run.with_sim=true",
             "run.max_cycles=3",

@@ -114,7 +114,9 @@ class Harness:
         self.outputs = []
         self.output_times = []
         self.diagnostics = []
-        self.node.create_subscription(output_cls, config.ai.model.output_topic, self._on_output, rosqos.command_qos())
+        self.node.create_subscription(
+            output_cls, config.ai.model.output_topic, self._on_output, rosqos.command_qos()
+        )
         self.node.create_subscription(DiagnosticArray, "/diagnostics", self.diagnostics.append, 50)
         self.stamp_offset = 0.0
         self.names = list(NAMES)
@@ -126,12 +128,16 @@ class Harness:
 
     def image_pub(self, camera, cls):
         if camera not in self.image_pubs:
-            self.image_pubs[camera] = self.node.create_publisher(cls, self.cameras[camera], rosqos.sensor_publisher_qos(5))
+            self.image_pubs[camera] = self.node.create_publisher(
+                cls, self.cameras[camera], rosqos.sensor_publisher_qos(5)
+            )
         return self.image_pubs[camera]
 
     def publish_joints(self, positions=(0.1, 0.2, 0.01)):
         self.joints.publish(
-            rosio.arrays_to_joint_state(self.names, np.array(positions, dtype=float), stamp=time.time() + self.stamp_offset)
+            rosio.arrays_to_joint_state(
+                self.names, np.array(positions, dtype=float), stamp=time.time() + self.stamp_offset
+            )
         )
 
     def stream_joints(self, hz=100.0):
@@ -140,7 +146,9 @@ class Harness:
     def wait_connected(self, node: InferenceNode, timeout=10.0):
         ok = wait_until(lambda: self.joints.get_subscription_count() >= 1, timeout)
         if node.enable_control:
-            ok = ok and wait_until(lambda: self.node.count_publishers(self.config.ai.model.output_topic) >= 1, timeout)
+            ok = ok and wait_until(
+                lambda: self.node.count_publishers(self.config.ai.model.output_topic) >= 1, timeout
+            )
         assert ok, "inference node not discovered"
 
     def close(self):
@@ -202,13 +210,20 @@ def test_random_noise_stays_inside_joint_limits(run):
 def test_joint_trajectory_output_is_the_whole_chunk(run):
     chunk = np.linspace([0.0, 0.0, 0.0], [0.5, 0.25, 0.04], 4)
     config = make_config(prefix(), trigger="on_message", output="trajectory_msgs/JointTrajectory", rate=20.0)
-    node, h = run(config, ScriptedModel(lambda i, obs: {"actions": chunk[0], "action_chunk": chunk}), JointTrajectory, hz=20)
+    node, h = run(
+        config,
+        ScriptedModel(lambda i, obs: {"actions": chunk[0], "action_chunk": chunk}),
+        JointTrajectory,
+        hz=20,
+    )
     assert wait_until(lambda: len(h.outputs) >= 3)
     msg = h.outputs[-1]
     assert list(msg.joint_names) == NAMES
     assert len(msg.points) == 4
     np.testing.assert_allclose([list(p.positions) for p in msg.points], chunk)
-    assert [p.time_from_start.sec + p.time_from_start.nanosec * 1e-9 for p in msg.points] == pytest.approx([0.05, 0.1, 0.15, 0.2])
+    assert [p.time_from_start.sec + p.time_from_start.nanosec * 1e-9 for p in msg.points] == pytest.approx(
+        [0.05, 0.1, 0.15, 0.2]
+    )
     assert node.queue_length() == 0  # trajectories are not queued
 
 
@@ -242,7 +257,9 @@ def test_stale_input_skips_the_cycle_publishes_nothing_and_reports_why(run):
     assert h.outputs == [] and node.stats.actions_published == 0
     assert wait_until(
         lambda: any(
-            s.level == DiagnosticStatus.WARN and "stale input" in s.message and s.name.startswith(node.get_name())
+            s.level == DiagnosticStatus.WARN
+            and "stale input" in s.message
+            and s.name.startswith(node.get_name())
             for d in h.diagnostics
             for s in d.status
         )
@@ -314,7 +331,9 @@ def test_task_text_reaches_the_model(run):
 def test_images_reach_the_model_decoded(run):
     from sensor_msgs.msg import CompressedImage
 
-    config = make_config(prefix(), cameras={"front": "sensor_msgs/Image", "wrist": "sensor_msgs/CompressedImage"})
+    config = make_config(
+        prefix(), cameras={"front": "sensor_msgs/Image", "wrist": "sensor_msgs/CompressedImage"}
+    )
     model = ScriptedModel(constant(0.0))
     node, h = run(config, model)
     rgb = np.random.default_rng(1).integers(0, 256, (6, 8, 3), dtype=np.uint8)
@@ -323,7 +342,9 @@ def test_images_reach_the_model_decoded(run):
     assert wait_until(lambda: front.get_subscription_count() >= 1 and wrist.get_subscription_count() >= 1)
     front.publish(rosio.array_to_image_msg(rgb, "bgr8", stamp=time.time()))
     wrist.publish(rosio.array_to_compressed_image_msg(rgb, "png", stamp=time.time()))
-    assert wait_until(lambda: model.observations and {"front", "wrist"} <= model.observations[-1].images.keys())
+    assert wait_until(
+        lambda: model.observations and {"front", "wrist"} <= model.observations[-1].images.keys()
+    )
     images = model.observations[-1].images
     np.testing.assert_array_equal(images["front"], rgb)
     np.testing.assert_array_equal(images["wrist"], rgb)

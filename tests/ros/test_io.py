@@ -23,7 +23,9 @@ RGB = RNG.integers(0, 256, (5, 7, 3), dtype=np.uint8)
 JOINTS = ["a", "b", "c"]
 
 
-def raw_image(encoding: str, payload: bytes, height: int, width: int, step: int, big_endian: int = 0) -> Image:
+def raw_image(
+    encoding: str, payload: bytes, height: int, width: int, step: int, big_endian: int = 0
+) -> Image:
     msg = Image(height=height, width=width, encoding=encoding, step=step, is_bigendian=big_endian)
     msg.data = payload
     return msg
@@ -176,7 +178,9 @@ def test_malformed_compressed_images_are_rejected():
 
 
 def joint_state(names, positions, velocities=(), efforts=()) -> JointState:
-    return JointState(name=list(names), position=list(positions), velocity=list(velocities), effort=list(efforts))
+    return JointState(
+        name=list(names), position=list(positions), velocity=list(velocities), effort=list(efforts)
+    )
 
 
 def test_joint_state_reordered_to_robot_order():

@@ -45,11 +45,17 @@ def probe(graph, config):
     """Listens to the sim's joint states and cameras; publishes commands."""
     node = graph.node("sim_probe")
     seen = {"joints": [], "images": {c.name: [] for c in config.robot.cameras}}
-    node.create_subscription(JointState, config.robot.joint_state_topic, seen["joints"].append, rosqos.sensor_publisher_qos(5))
+    node.create_subscription(
+        JointState, config.robot.joint_state_topic, seen["joints"].append, rosqos.sensor_publisher_qos(5)
+    )
     for cam in config.robot.cameras:
-        node.create_subscription(Image, cam.topic, seen["images"][cam.name].append, rosqos.sensor_publisher_qos(2))
+        node.create_subscription(
+            Image, cam.topic, seen["images"][cam.name].append, rosqos.sensor_publisher_qos(2)
+        )
     commands = node.create_publisher(Float64MultiArray, config.robot.command_topic, rosqos.command_qos())
-    trajectories = node.create_publisher(JointTrajectory, "/test_sim_robot/joint_trajectory", rosqos.command_qos())
+    trajectories = node.create_publisher(
+        JointTrajectory, "/test_sim_robot/joint_trajectory", rosqos.command_qos()
+    )
     yield node, seen, commands, trajectories
     graph.remove(node)
 

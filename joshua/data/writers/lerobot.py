@@ -62,6 +62,29 @@ def video_backend() -> str:
     return "torchcodec"
 
 
+@cache
+def skip_noop_embedding() -> None:
+    """Make LeRobot's per-episode `embed_images` free when it has nothing to embed.
+
+    `save_episode` passes every episode through `datasets`' `embed_table_storage` row by row (a
+    Python loop over all frames: ~1 s per 900 frames on the 2-core machine, inside the episode
+    boundary). That function only touches columns whose feature needs storage embedding (image
+    bytes); with video-only features it returns the table unchanged, so skipping it then is exact.
+    Datasets with image features still go through LeRobot's own function.
+    """
+    from datasets.features.features import require_storage_embed
+    from lerobot.datasets import dataset_writer
+
+    original = dataset_writer.embed_images
+
+    def embed_images(dataset):
+        if not any(require_storage_embed(feature) for feature in dataset.features.values()):
+            return dataset
+        return original(dataset)
+
+    dataset_writer.embed_images = embed_images
+
+
 def lerobot_features(schema: DatasetSchema, use_videos: bool = True) -> dict[str, dict]:
     features: dict[str, dict] = {}
     for cam in schema.cameras:
@@ -134,6 +157,8 @@ class LeRobotWriter(EpisodeWriter):
 
     def open(self) -> int:
         from lerobot.datasets import LeRobotDataset
+
+        skip_noop_embedding()
 
         if (self.root / INFO).is_file():
             self.recover(self.root)
