@@ -104,20 +104,21 @@ def stepping_rate(step_fn, state, action_size: int, num_envs: int, steps: int, r
     return num_envs * steps / statistics.median(times)
 
 
-def ceiling(num_envs: int, steps: int, reps: int) -> dict[str, float]:
+def ceiling(num_envs: int, steps: int, reps: int, unroll_check: bool) -> dict[str, float]:
     """Raw stepping of our ant env (substep loop rolled and unrolled) and of Brax's ant env."""
     from joshua.config.compose import compose_system_config
     from joshua.envs import make_env
 
     out: dict[str, Any] = {}
-    for unroll in (False, True):
+    for unroll in (False, True) if unroll_check else (False,):
         task = compose_system_config("train", ["task=ant", f"+ai.training.task.solver.unroll_substeps={unroll}"])
         env = make_env(task.ai.training.task)
         state = jax.jit(jax.vmap(env.reset))(jax.random.split(jax.random.PRNGKey(0), num_envs))
         rate = stepping_rate(jax.vmap(env.step), state, env.action_size, num_envs, steps, reps)
         out[f"ours_env_steps_per_s_unroll_{str(unroll).lower()}"] = rate
-    out["unroll_substeps"] = out["ours_env_steps_per_s_unroll_true"] > out["ours_env_steps_per_s_unroll_false"]
-    out["ours_env_steps_per_s"] = max(out["ours_env_steps_per_s_unroll_true"], out["ours_env_steps_per_s_unroll_false"])
+    rolled = out["ours_env_steps_per_s_unroll_false"]
+    out["unroll_substeps"] = out.get("ours_env_steps_per_s_unroll_true", 0.0) > rolled
+    out["ours_env_steps_per_s"] = max(out.get("ours_env_steps_per_s_unroll_true", 0.0), rolled)
     try:
         from brax import envs
 
@@ -246,6 +247,37 @@ def run_brax(num_timesteps: int, num_evals: int, budget_s: float, num_envs: int,
 
 
 # ---------------------------------------------------------------------------------------------
+# same physics: our ant against Brax's, step for step
+# ---------------------------------------------------------------------------------------------
+def equivalence(steps: int = 5) -> dict[str, Any]:
+    """Start our ant in Brax's reset state, apply the same random actions to both and compare
+    observation and reward per step (float32 round-off expected)."""
+    from brax import envs
+    from mujoco import mjx
+
+    from joshua.config.compose import compose_system_config
+    from joshua.envs import make_env
+
+    benv = envs.get_environment("ant", backend="mjx")
+    env = make_env(compose_system_config("train", ["task=ant"]).ai.training.task)
+    key = jax.random.PRNGKey(3)
+    bstate = jax.jit(benv.reset)(key)
+    state = env.reset(key)
+    data = mjx.kinematics(env.model, state.data.replace(qpos=bstate.pipeline_state.qpos,
+                                                       qvel=bstate.pipeline_state.qvel))
+    state = state.replace(data=data, obs=env._observe(data, state.info))
+    bstep, ostep = jax.jit(benv.step), jax.jit(env.step)
+    rows = []
+    for i in range(steps):
+        a = jax.random.uniform(jax.random.PRNGKey(10 + i), (env.action_size,), minval=-1, maxval=1)
+        bstate, state = bstep(bstate, a), ostep(state, a)
+        rows.append({"step": i + 1, "obs_max_abs_diff": float(jnp.abs(state.obs - bstate.obs).max()),
+                     "reward_brax": float(bstate.reward), "reward_ours": float(state.reward)})
+    return {"steps": rows, "max_obs_diff": max(r["obs_max_abs_diff"] for r in rows),
+            "max_reward_diff": max(abs(r["reward_brax"] - r["reward_ours"]) for r in rows)}
+
+
+# ---------------------------------------------------------------------------------------------
 # plots
 # ---------------------------------------------------------------------------------------------
 def plot(results: dict[str, Any], out: Path) -> list[str]:
@@ -306,8 +338,13 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--ant-budget", type=float, default=170.0, help="seconds for each PPO ant run")
     parser.add_argument("--ant-steps", type=int, default=50_000_000)
     parser.add_argument("--task-budget", type=float, default=70.0, help="seconds for reach / pick_place")
+    parser.add_argument("--pick-budget", type=float, default=0.0, help="seconds for pick_place (0 = task-budget)")
     parser.add_argument("--evals", type=int, default=6, help="evaluations per ant run (Brax's num_evals)")
     parser.add_argument("--ceiling-steps", type=int, default=100)
+    parser.add_argument("--unroll-check", action="store_true", help="also time the unrolled substep loop")
+    parser.add_argument("--task-log-interval", type=int, default=20)
+    parser.add_argument("--equivalence-only", action="store_true",
+                        help="only compare our ant with Brax's step for step (cheap; CPU is fine)")
     parser.add_argument("--skip", default="", help="comma list of parts to skip: ceiling,ours,brax,reach,pick_place")
     args = parser.parse_args(argv)
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s: %(message)s")
@@ -326,6 +363,12 @@ def main(argv: list[str] | None = None) -> int:
         "command": " ".join([sys.executable, *sys.argv]),
     }
     json_path = out / "ppo_throughput.json"
+    if args.equivalence_only:
+        shim_jax()
+        results["equivalence"] = equivalence()
+        (out / "ant_equivalence.json").write_text(json.dumps(results, indent=1, default=float))
+        print(json.dumps(results["equivalence"], indent=1))
+        return 0
 
     def dump(with_plots: bool = False) -> None:
         if with_plots:
@@ -337,7 +380,7 @@ def main(argv: list[str] | None = None) -> int:
 
     if "ceiling" not in skip:
         log.info("(a) ceiling")
-        results["ceiling"] = ceiling(n_envs, 20 if smoke else args.ceiling_steps, 1 if smoke else 3)
+        results["ceiling"] = ceiling(n_envs, 20 if smoke else args.ceiling_steps, 1 if smoke else 3, args.unroll_check)
         log.info("ceiling: %s", results["ceiling"])
         dump()
     # Brax's step count per update: batch × minibatches × unroll.
@@ -378,9 +421,10 @@ def main(argv: list[str] | None = None) -> int:
         log.info("(d) ours, %s", task)
         envs = 16 if smoke else 2048
         t_unroll = 8 if smoke else 32
+        budget = (args.pick_budget or args.task_budget) if task == "pick_place" else args.task_budget
         ov = ours_overrides(task, envs, t_unroll, 2 * envs * t_unroll if smoke else 200_000_000,
-                            1 if smoke else 10, 8 if smoke else 128, args.task_budget, runs / f"ours_{task}",
-                            shared=False)
+                            1 if smoke else args.task_log_interval, 8 if smoke else 128, budget,
+                            runs / f"ours_{task}", shared=False)
         ov += [f"backend.num_minibatches={4 if smoke else 32}"]
         try:
             results[f"ours_{task}"] = run_ours(ov)

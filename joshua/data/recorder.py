@@ -4,8 +4,9 @@ robot and a teleoperator.
 
 Threads: the ROS node's frame clock calls `RecordingSession.submit_frame` at the dataset fps; the
 session's writer thread takes frames and commands from one ordered queue and does all disk work,
-so a slow save never stalls sampling (frames wait in the queue; only a full queue drops one). A
-saved episode is durable before the writer starts the next; uploads run in their own thread.
+so the clock never waits for the disk (frames wait in the queue; only a full queue, > 3 s behind,
+drops one). After "save" no frame is taken until the episode is durable — the next episode starts
+the moment it is (that save is the wait at an episode boundary). Uploads run in their own thread.
 """
 
 from __future__ import annotations

@@ -8,12 +8,15 @@ Threads (nothing here ever blocks a subscription):
 * the **executor thread** spins the node: every input subscription decodes its message
   (`joshua.ros.io`), rejects malformed ones with a reason, and stores the result in a
   `LatestCache` (latest value per topic, with its stamp); it also runs the 1 Hz diagnostics timer.
-* the **cycle thread** (`joshua-inference`) runs the model. In TIMER mode it ticks at
-  `control_rate_hz`; in ON_MESSAGE mode a message on `trigger_topic` wakes it (triggers that arrive
-  while a cycle runs are coalesced: the next cycle uses the newest inputs). Each cycle snapshots the
-  cache, checks that every required input is fresh (`max_input_age_ms`), builds an `Observation`,
-  calls `model.forward`, makes the result safe with `ActionGuard` (clip to the joint limits, drop
-  NaN/inf) and publishes it.
+* the **cycle thread** (`joshua-inference`) runs the model. In TIMER mode it is a timing loop at
+  `control_rate_hz` (ticks lost to an overrun are counted, not caught up). In ON_MESSAGE mode it
+  spins its own executor with an internal node, `<name>_cycle`, that owns only the trigger
+  subscription, and the cycle runs inline in that callback: no thread hand-off between the trigger
+  and the model, while the other inputs keep flowing on the main node (triggers that arrive while
+  a cycle runs wait in the depth-1 queue: the next cycle uses the newest inputs). Each cycle
+  snapshots the cache, checks that every required input is fresh (`max_input_age_ms`), builds an
+  `Observation`, calls `model.forward`, makes the result safe with `ActionGuard` (clip to the joint
+  limits, drop NaN/inf) and publishes it.
 
 Chunked models (`{"action_chunk": (T, D)}`):
 

@@ -378,10 +378,19 @@ class SimRobotNode(_Node):
         period = 1.0 / self.rate_hz
         renderers, next_frame = {}, {}
         video = None
-        for cam in self.cameras:
-            renderers[cam.name] = sim.make_renderer(cam.width or 128, cam.height or 128)
-            sim.render(renderers[cam.name], cam.name)  # the first frame compiles shaders (~0.1 s)
-            next_frame[cam.name] = 0.0
+        try:
+            for cam in self.cameras:
+                renderers[cam.name] = sim.make_renderer(cam.width or 128, cam.height or 128)
+                sim.render(renderers[cam.name], cam.name)  # the first frame compiles shaders (~0.1 s)
+                next_frame[cam.name] = 0.0
+        except Exception as err:  # no GL here: keep the robot running, without cameras
+            log.error(
+                "rendering unavailable (%s: %s; MUJOCO_GL=%s): publishing joint states only",
+                type(err).__name__,
+                err,
+                os.environ.get("MUJOCO_GL", "unset"),
+            )
+            self.cameras = []
         front = next(
             (c for c in self.cameras if c.name == "front"), self.cameras[0] if self.cameras else None
         )
