@@ -144,6 +144,7 @@ def ours_overrides(task: str, num_envs: int, unroll: int, total: int, log_interv
         f"backend.eval_envs={eval_envs}",
         f"ai.training.log_interval={log_interval}",
         "ai.training.save_interval=0",
+        "tracking=none",   # the bench measures training, not a tracking store
         f"ai.training.output_dir={out_dir}",
         f"+ai.training.extra={{max_seconds: {budget_s}}}",
     ]
@@ -341,6 +342,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--pick-budget", type=float, default=0.0, help="seconds for pick_place (0 = task-budget)")
     parser.add_argument("--evals", type=int, default=6, help="evaluations per ant run (Brax's num_evals)")
     parser.add_argument("--ceiling-steps", type=int, default=100)
+    parser.add_argument("--envs", type=int, default=0, help="envs for the ant runs (0 = 2048)")
     parser.add_argument("--unroll-check", action="store_true", help="also time the unrolled substep loop")
     parser.add_argument("--task-log-interval", type=int, default=20)
     parser.add_argument("--equivalence-only", action="store_true",
@@ -353,7 +355,7 @@ def main(argv: list[str] | None = None) -> int:
     runs = Path(args.runs)
     skip = set(filter(None, args.skip.split(",")))
     smoke = args.smoke
-    n_envs = 16 if smoke else SHARED["num_envs"]
+    n_envs = 16 if smoke else (args.envs or SHARED["num_envs"])
     results: dict[str, Any] = {
         "device": device_name(),
         "date_utc": time.strftime("%Y-%m-%d %H:%M:%S", time.gmtime()),
@@ -386,7 +388,8 @@ def main(argv: list[str] | None = None) -> int:
     # Brax's step count per update: batch × minibatches × unroll.
     unroll = SHARED["our_unroll"] if not smoke else 10
     minibatches = SHARED["minibatches"] if not smoke else 4
-    brax_batch = SHARED["brax_batch_size"] if not smoke else 16 * 10 // (5 * 4) * 1
+    # equal data per update: batch × minibatches × 5 (Brax) = envs × unroll (ours)
+    brax_batch = n_envs * unroll // (minibatches * SHARED["brax_unroll"])
     per_update = n_envs * unroll
     log_interval = max(1, round(args.ant_steps / per_update / (args.evals - 1)))  # evals as Brax's num_evals
     if smoke:

@@ -6,9 +6,10 @@ defaults:
   - robot: sim_arm
   - task: ant          # conf/task/*.yaml, package ai.training.task
   - backend: mjx       # conf/backend/*.yaml: PPO hyperparameters under `backend`
+  - tracking: mlflow   # conf/tracking/*.yaml (mlflow | none), under `tracking`, copied to ai.tracking
   - _self_
 
-_aliases_: [backend, seed, resume, viewer]
+_aliases_: [backend, seed, resume, viewer, tracking]
 seed: 0
 resume: ""             # a run dir (or checkpoint dir) to continue from
 viewer: none           # none | video (mp4 every video_interval updates + at the end) | live
@@ -16,6 +17,7 @@ viewer: none           # none | video (mp4 every video_interval updates + at the
 operation_mode: TRAINING
 
 ai:
+  tracking: ${tracking}
   training:
     ppo: ${backend}
     seed: ${seed}
@@ -31,6 +33,9 @@ run:
   log_level: INFO
 
 hydra:
+  callbacks:
+    mlflow_sweep:   # a multirun is one MLflow parent run with a nested run per job
+      _target_: joshua.tracking.hydra_callback.MlflowSweepCallback
   job:
     chdir: false
   run:

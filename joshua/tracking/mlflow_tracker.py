@@ -128,7 +128,8 @@ class MlflowTracker:
         self.flush_interval_s = flush_interval_s
         self._metrics: list = []
         self._last_flush = time.monotonic()
-        self.seconds_in_tracking = 0.0
+        self.seconds_in_tracking = 0.0  # time spent inside this tracker's calls (its cost to the run)
+        self.started = time.perf_counter()
         self.finished = False
         log.info("mlflow run %s in %s (experiment %s)", self.run_id, self.uri, self.experiment_id)
 
@@ -199,6 +200,10 @@ class MlflowTracker:
             return
         self.finished = True
         try:
+            self.flush()
+            wall = max(time.perf_counter() - self.started, 1e-9)
+            self.log_metrics({"tracking/seconds": self.seconds_in_tracking,
+                              "tracking/overhead_fraction": self.seconds_in_tracking / wall}, step=0)
             self.flush()
             if error:
                 self.set_tags({"error": error})

@@ -11,7 +11,9 @@ from __future__ import annotations
 import logging
 from pathlib import Path
 
-from joshua.config import SYSTEM_CONFIG_FILENAME, ConfigError, message_to_dict
+from google.protobuf import json_format
+
+from joshua.config import SYSTEM_CONFIG_FILENAME, ConfigError
 from joshua.proto import joshua_pb2
 from joshua.tracking.mlflow_tracker import PARENT_RUN_ENV, PARENT_RUN_FILE, MlflowTracker
 
@@ -60,7 +62,10 @@ def open_tracker(config: joshua_pb2.SystemConfig):
         parent_run_id=parent,
         tags=run_tags(config),
     )
-    tracker.log_params(message_to_dict(config))
+    # Every field, defaults included, so runs compare side by side (seed 0 vs 1) in the UI.
+    tracker.log_params(
+        json_format.MessageToDict(config, always_print_fields_with_no_presence=True, preserving_proto_field_name=True)
+    )
     for artifact, dest in ((run_dir / SYSTEM_CONFIG_FILENAME, None), (run_dir / ".hydra", "hydra")):
         if artifact.exists():
             tracker.log_artifact(artifact, dest)

@@ -45,10 +45,17 @@ class TrainResult:
 
 
 def run_training(config: joshua_pb2.SystemConfig) -> TrainResult:
-    backend = config.ai.training.backend or "mjx"
-    if backend not in BACKENDS:
-        raise ConfigError(f"ai.training.backend {backend!r} is not supported here; allowed: {', '.join(BACKENDS)}")
-    return train_mjx(config)
+    """One tracked run: the tracker opens first, so any error after it (a bad term name, a
+    diverged update) marks the run FAILED with the error, and Ctrl-C marks it KILLED."""
+    from joshua.tracking import make_tracker
+
+    with make_tracker(config) as tracker:
+        backend = config.ai.training.backend or "mjx"
+        if backend not in BACKENDS:
+            raise ConfigError(
+                f"ai.training.backend {backend!r} is not supported here; allowed: {', '.join(BACKENDS)}"
+            )
+        return train_mjx(config, tracker)
 
 
 def ppo_settings(ppo: joshua_pb2.PPOConfig):
@@ -92,10 +99,9 @@ def _scalar_dict(metrics: dict[str, Any]) -> dict[str, float]:
     return {k: float(np.asarray(v)) for k, v in jax.device_get(metrics).items()}
 
 
-def train_mjx(config: joshua_pb2.SystemConfig) -> TrainResult:
+def train_mjx(config: joshua_pb2.SystemConfig, tracker) -> TrainResult:
     from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 
-    from joshua.tracking import make_tracker
     from joshua.train import checkpoint as ckpt
     from joshua.train.ppo.rollout import evaluate
     from joshua.train.ppo.update import init_train_state, make_mesh, replicate, reset_envs
@@ -174,7 +180,9 @@ def train_mjx(config: joshua_pb2.SystemConfig) -> TrainResult:
         tracker.log_artifact(str(path), "videos")
         log.info("video: %s", path)
 
-    with make_tracker(config) as tracker, Progress(
+    tracker.set_tags({"device": f"{jax.devices()[0].platform}:{jax.devices()[0].device_kind}",
+                      "num_devices": mesh.devices.size})
+    with Progress(
         TextColumn("[bold]{task.description}"), BarColumn(), TextColumn("{task.fields[status]}"),
         TimeElapsedColumn(), TimeRemainingColumn(), transient=False,
     ) as progress:
@@ -185,6 +193,9 @@ def train_mjx(config: joshua_pb2.SystemConfig) -> TrainResult:
             state, env_state, metrics = update(state, env_state)
             done_updates = u + 1
             last = done_updates == total
+            if u == start_update and log_every > 1 and not last:  # one extra sync: SPS excludes the compile
+                jax.block_until_ready(metrics)
+                t_log, steps_log = time.perf_counter(), done_updates * cfg.batch_size
             if done_updates % log_every == 0 or last:
                 m = _scalar_dict(metrics)  # the one host sync per log interval
                 now, steps = time.perf_counter(), done_updates * cfg.batch_size
@@ -195,6 +206,7 @@ def train_mjx(config: joshua_pb2.SystemConfig) -> TrainResult:
                     m.update(_scalar_dict(eval_fn(state.params, state.normalizer, ek)))
                     t_log = time.perf_counter()  # evaluation time is not training time
                 m["env_steps"] = float(steps)
+                m["learning_rate"] = cfg.learning_rate * ((1 - done_updates / total) if cfg.anneal_lr else 1.0)
                 history.append(m)
                 tracker.log_metrics(m, step=steps)
                 status = (f"{steps:,} steps  {m['sps']:,.0f} sps  return {m['episode_return']:.2f}  "
@@ -231,6 +243,8 @@ def train_mjx(config: joshua_pb2.SystemConfig) -> TrainResult:
     sps = (end_steps - steps_start) / max(elapsed, 1e-9)
     log.info("done: %d env steps, %.0f steps/s overall, objective %.3f, checkpoint %s",
              end_steps, sps, objective, last_ckpt)
+    tracker.log_metrics({"final/objective": objective, "final/sps": sps, "final/env_steps": float(end_steps),
+                         "final/wall_s": elapsed}, step=end_steps)
     return TrainResult(objective=objective, env_steps=end_steps, run_dir=str(run_dir),
                        checkpoint=str(last_ckpt) if last_ckpt else None, history=history, videos=videos, sps=sps)
 

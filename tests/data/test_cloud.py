@@ -9,7 +9,7 @@ import signal
 import socket
 import subprocess
 import sys
-import threading
+import time
 from pathlib import Path
 
 import numpy as np
@@ -106,17 +106,46 @@ def test_lerobot_session_uploads_and_the_remote_copy_loads(tmp_path, s3):
     np.testing.assert_array_equal(ds[7]["action"].numpy(), frame(1, 2, spec, True).action)
 
 
-def test_failed_upload_is_retried_until_the_server_is_back(tmp_path, s3, caplog):
+class RestartOnRetry(logging.Handler):
+    """Brings the server back when the uploader logs its first retry: a real failure, then recovery."""
+
+    def __init__(self, server: S3Server):
+        super().__init__(logging.WARNING)
+        self.server = server
+        self.retries = 0
+
+    def emit(self, record: logging.LogRecord) -> None:
+        if "retrying" in record.getMessage():
+            self.retries += 1
+            if self.retries == 1:
+                self.server.start()
+
+
+def port_refuses(port: int) -> bool:
+    with socket.socket() as s:
+        s.settimeout(1)
+        return s.connect_ex(("127.0.0.1", port)) != 0
+
+
+def test_failed_upload_is_retried_until_the_server_is_back(tmp_path, s3):
     spec = schema()
     writer = make_writer(tmp_path / "local", spec, store_config("PARQUET"))
     record(writer, [3], spec)
-    store = RemoteStore(f"s3://{BUCKET}/retry", s3_options(s3.endpoint), attempts=6, base_delay=0.4)
+    store = RemoteStore(f"s3://{BUCKET}/retry", s3_options(s3.endpoint), attempts=4, base_delay=0.3)
     uploader = Uploader(writer.root, store, order=writer.upload_order)
     s3.stop()  # the network goes away ...
-    threading.Timer(1.2, s3.start).start()  # ... and comes back while the uploader is retrying
-    with caplog.at_level(logging.WARNING, logger="joshua.data.storage"):
+    deadline = time.monotonic() + 10
+    while not port_refuses(s3.port):
+        assert time.monotonic() < deadline, "moto server did not stop"
+        time.sleep(0.1)
+    handler = RestartOnRetry(s3)  # ... and comes back after the first failed attempt
+    storage_log = logging.getLogger("joshua.data.storage")
+    storage_log.addHandler(handler)
+    try:
         uploader.upload_now(writer.completed_indices(writer.root))
-    assert any("retrying" in r.message for r in caplog.records)
+    finally:
+        storage_log.removeHandler(handler)
+    assert handler.retries >= 1
     assert store.complete_episodes() == [0]
     assert store.fs.cat_file(f"{BUCKET}/retry/data/episode_000000.parquet") == (writer.root / "data/episode_000000.parquet").read_bytes()
     writer.close()

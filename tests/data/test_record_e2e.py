@@ -35,7 +35,9 @@ def record_cmd(root, run_dir, *overrides):
 
 
 def env():
-    return {**os.environ, "COLUMNS": "250", "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl")}
+    # a domain of its own: other suites on this machine publish the same topic names (/joint_states, ...)
+    domain = str(random.SystemRandom().randint(101, 200))
+    return {**os.environ, "COLUMNS": "250", "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl"), "ROS_DOMAIN_ID": domain}
 
 
 def test_record_py_with_the_sim_writes_a_dataset_lerobot_loads(tmp_path, repo_root):

@@ -130,6 +130,6 @@ def test_unknown_terms_and_params_are_clear_errors():
         bind_terms("rewards", [{"name": "distance_rewrd", "weight": 1.0}], "ai.training.task")
     with pytest.raises(ConfigError, match=r"rewards\[0\] \(distance_reward\): unknown parameter 'threshhold'"):
         bind_terms("rewards", [{"name": "distance_reward", "weight": 1.0, "params": {"threshhold": 1}}], "t")
-    with pytest.raises(ConfigError, match="unknown task 'reech'"):
-        compose_system_config("train", ["task=reach", "ai.training.task.name=reech"]) and make_env(
-            compose_system_config("train", ["task=reach", "ai.training.task.name=reech"]).ai.training.task)
+    task = compose_system_config("train", ["task=reach", "ai.training.task.name=reech"]).ai.training.task
+    with pytest.raises(ConfigError, match="unknown task 'reech'.*did you mean \"reach\""):
+        make_env(task)

@@ -81,7 +81,8 @@ def test_each_job_has_params_metrics_tags_and_artifacts(sweep):
             history = client.get_metric_history(child.info.run_id, metric)
             assert len(history) == 2, (metric, history)
         assert "final/objective" in child.data.metrics
-        assert 0 <= child.data.metrics["tracking/overhead_fraction"] < 1
+        assert child.data.metrics["tracking/seconds"] > 0  # the cost is measured in every run
+        assert 0 < child.data.metrics["tracking/overhead_fraction"] < 1
         artifacts = {a.path for a in client.list_artifacts(child.info.run_id)}
         assert {"system_config.pbtxt", "hydra", "checkpoints"} <= artifacts, artifacts
         hydra = {a.path for a in client.list_artifacts(child.info.run_id, "hydra")}

@@ -22,7 +22,8 @@ pytestmark = pytest.mark.slow
 # 64 envs × 16 steps per update; 16-step episodes, so every update ends one episode per env.
 TINY = ["task=reach", "backend.num_envs=64", "backend.num_steps=16", "backend.num_minibatches=4",
         "backend.update_epochs=4", "backend.learning_rate=1e-3", "ai.training.task.episode_length=16",
-        "ai.training.task.physics_substeps=5", "ai.training.log_interval=1", "ai.training.save_interval=10"]
+        "ai.training.task.physics_substeps=5", "ai.training.log_interval=1", "ai.training.save_interval=10",
+        "tracking=none"]
 
 
 @pytest.fixture(scope="module")

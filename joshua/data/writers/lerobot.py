@@ -141,6 +141,7 @@ class LeRobotWriter(EpisodeWriter):
         self.use_videos = not config.use_images
         self.dataset = None
         self.encoder_dropped = 0
+        self._saved_episodes = 0  # while `dataset` is closed between episodes
 
     # -- opening and recovery ---------------------------------------------------------------------
 
@@ -186,6 +187,7 @@ class LeRobotWriter(EpisodeWriter):
                 **self._encoder_kwargs(),
             )
             fsync_path(self.root / INFO)
+        self._saved_episodes = int(self.dataset.meta.total_episodes)
         return self.num_episodes
 
     def _check_features(self) -> None:
@@ -258,11 +260,17 @@ class LeRobotWriter(EpisodeWriter):
 
     @property
     def num_episodes(self) -> int:
-        return 0 if self.dataset is None else int(self.dataset.meta.total_episodes)
+        return self._saved_episodes if self.dataset is None else int(self.dataset.meta.total_episodes)
 
     def begin_episode(self) -> int:
+        from lerobot.datasets import LeRobotDataset
+
         if self.dataset is None:
-            raise RuntimeError("open() the writer first")
+            if not (self.root / INFO).is_file():
+                raise RuntimeError("open() the writer first")
+            # reopened here, not at the end of the last save: the next episode's first frames wait in
+            # the session queue meanwhile, so the reopening is not part of the wait between episodes
+            self.dataset = LeRobotDataset.resume(self.repo_id, root=self.root, **self._encoder_kwargs())
         if self.buffer is not None:
             raise RuntimeError(f"episode {self.buffer.episode_index} is still open; end or discard it first")
         self.buffer = EpisodeBuffer(self.num_episodes, self.schema.fps)
@@ -283,8 +291,6 @@ class LeRobotWriter(EpisodeWriter):
         return sum(getattr(encoder, "_dropped_frames", {}).values()) if encoder is not None else 0
 
     def end_episode(self) -> EpisodeInfo:
-        from lerobot.datasets import LeRobotDataset
-
         if self.buffer is None:
             raise RuntimeError("end_episode without an open episode")
         start = time.perf_counter()
@@ -298,10 +304,14 @@ class LeRobotWriter(EpisodeWriter):
                 "(try data_store.video_codec: h264 or a lower camera resolution)"
             )
         before = _files(self.root)
+        marks = [time.perf_counter()]
         try:
             self._journal_begin(index)
+            marks.append(time.perf_counter())
             self.dataset.save_episode()
+            marks.append(time.perf_counter())
             self.dataset.finalize()
+            marks.append(time.perf_counter())
             new = sorted(f for f in _files(self.root) - before if not _is_temporary(f))
             for rel in [*new, *REWRITTEN]:
                 if (self.root / rel).is_file():
@@ -320,7 +330,11 @@ class LeRobotWriter(EpisodeWriter):
                 "earlier episodes are intact (rolled back to the last complete one)"
             ) from err
         self.buffer = None
-        self.dataset = LeRobotDataset.resume(self.repo_id, root=self.root, **self._encoder_kwargs())
+        self._saved_episodes = index + 1
+        self.dataset = None  # finalized; begin_episode reopens it with LeRobotDataset.resume
+        marks.append(time.perf_counter())
+        steps = ("journal", "save_episode", "finalize", "fsync+commit")
+        log.debug("episode %d save: %s", index, ", ".join(f"{n} {b - a:.3f} s" for n, a, b in zip(steps, marks[:-1], marks[1:], strict=True)))
         return EpisodeInfo(index, length, tasks, tuple(new), time.perf_counter() - start)
 
     def discard_episode(self) -> None:
