@@ -4,5 +4,12 @@ set -euo pipefail
 ROOT="$(cd "$(dirname "$0")" && pwd)"
 source "$ROOT/scripts/bootstrap.sh"
 cd "$ROOT"
+# Headless Chromium for the MLflow UI browser test (Debian's package); skipped where apt is unusable.
+if ! command -v chromium >/dev/null 2>&1 && command -v apt-get >/dev/null 2>&1 && [ "$(id -u)" = 0 ]; then
+  echo "[bootstrap] installing Debian's chromium (MLflow UI test)" >&2
+  DEBIAN_FRONTEND=noninteractive apt-get install -y -q chromium >/dev/null 2>&1 \
+    || { apt-get update -q >/dev/null 2>&1 && DEBIAN_FRONTEND=noninteractive apt-get install -y -q chromium >/dev/null 2>&1; } \
+    || echo "[bootstrap] chromium not installed: the browser test will be skipped" >&2
+fi
 export MUJOCO_GL="${MUJOCO_GL:-egl}" PYOPENGL_PLATFORM="${PYOPENGL_PLATFORM:-egl}"
 exec "$ROOT/.venv/bin/python" -m pytest "$@"

@@ -148,7 +148,7 @@ def test_parallel_joblib_sweep_logs_to_the_server(mlflow_server, tmp_path):
 
 def test_failed_job_is_marked_failed_with_the_error(tmp_path):
     uri = f"sqlite:///{tmp_path / 'mlflow.db'}"
-    result = train([*TINY, "+ai.training.task.rewards.0.name=no_such_reward", f"tracking.uri={uri}",
+    result = train([*TINY, "ai.training.task.rewards.0.name=no_such_reward", f"tracking.uri={uri}",
                     "tracking.experiment=fail_test"], cwd=tmp_path)
     assert result.returncode != 0
     client = MlflowClient(tracking_uri=uri)
@@ -158,7 +158,7 @@ def test_failed_job_is_marked_failed_with_the_error(tmp_path):
 
 
 def test_tracking_none_leaves_no_store_behind(tmp_path):
-    result = train([*TINY, "+ai.training.task.rewards.0.name=no_such_reward", "tracking=none"], cwd=tmp_path)
+    result = train([*TINY, "ai.training.task.rewards.0.name=no_such_reward", "tracking=none"], cwd=tmp_path)
     assert result.returncode != 0 and "no_such_reward" in result.stderr + result.stdout
     assert not list(tmp_path.rglob("mlflow.db")) and not list(tmp_path.rglob("mlartifacts"))
 

@@ -60,7 +60,7 @@
 
     <!-- Table: the top is a collision plane at z = 0 (cheap in MJX); the rest is visual only. -->
     <geom name="table" type="plane" pos="0.3 0 0" size="0.6 0.6 0.02" material="table"/>
-    <geom name="table_slab" class="visual" type="box" pos="0.3 0 -0.02" size="0.6 0.6 0.02"
+    <geom name="table_slab" class="visual" type="box" pos="0.3 0 -0.0205" size="0.6 0.6 0.02"
           rgba="0.45 0.35 0.25 1"/>
     <geom name="table_leg_fl" class="visual" type="box" pos="0.85 0.55 -0.4" size="0.03 0.03 0.36"
           rgba="0.3 0.25 0.2 1"/>
