@@ -8,6 +8,8 @@ defaults:
   - backend: mjx       # conf/backend/*.yaml: PPO hyperparameters under `backend`
   - tracking: mlflow   # conf/tracking/*.yaml (mlflow | none), under `tracking`, copied to ai.tracking
   - _self_
+  - experiment: null       # conf/experiment/*.yaml: `# @package _global_` overrides of a whole setup
+  - hparams_search: null   # conf/hparams_search/*.yaml: Optuna sweeps (`-m hparams_search=reach_optuna`)
 
 _aliases_: [backend, seed, resume, viewer, tracking]
 seed: 0

@@ -185,3 +185,26 @@ def test_ctrl_c_marks_the_run_killed(tmp_path):
     process.wait(timeout=60)
     (run,) = client.search_runs([client.get_experiment_by_name("kill_test").experiment_id])
     assert run.info.status == "KILLED"
+
+
+@pytest.mark.slow
+def test_optuna_sweeper_runs_and_reads_the_objective(tmp_path):
+    result = train(
+        ["-m", "hparams_search=reach_optuna", "hydra.sweeper.n_trials=2", *TINY, "tracking=none",
+         f"hydra.sweep.dir={tmp_path / 'multirun'}"],
+        cwd=tmp_path,
+    )
+    assert result.returncode == 0, result.stderr[-5000:]
+    best = (tmp_path / "multirun" / "optimization_results.yaml").read_text()
+    assert "best_value" in best and "backend.learning_rate" in best
+
+
+@pytest.mark.parametrize(("launcher", "target"), [
+    ("slurm", "hydra_submitit_launcher.submitit_launcher.SlurmLauncher"),
+    ("ray", "hydra_ray_launcher.ray_launcher.RayLauncher"),
+    ("joblib", "hydra_joblib_launcher.joblib_launcher.JoblibLauncher"),
+])
+def test_launcher_configs_compose(launcher, target, tmp_path):
+    result = train(["task=reach", f"hydra/launcher={launcher}", "--cfg", "hydra"], cwd=tmp_path, timeout=120)
+    assert result.returncode == 0, result.stderr[-3000:]
+    assert target in result.stdout
