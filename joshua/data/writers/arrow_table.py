@@ -15,6 +15,7 @@ import numpy as np
 import pyarrow as pa
 
 from joshua.data.episodes import DatasetSchema
+from joshua.data.writers.files import FileEpisodeWriter
 
 WRITER_BATCH_SIZE = 30  # rows per record batch / row group: ~1 s of frames
 
@@ -53,3 +54,18 @@ def table_rows(table: pa.Table) -> list[dict[str, Any]]:
         row["observation.state"] = np.asarray(row["observation.state"], dtype=np.float32)
         row["action"] = np.asarray(row["action"], dtype=np.float32)
     return rows
+
+
+class ArrowTableEpisodeWriter(FileEpisodeWriter):
+    """An episode as one table file written by a `datasets` writer class (`arrow_writer_cls`)."""
+
+    arrow_writer_cls: type
+
+    def _open_table(self, path: Path) -> Any:
+        return open_writer(self.arrow_writer_cls, path, self.schema)
+
+    def _write_row(self, table: Any, row: dict[str, Any]) -> None:
+        write_row(table, row)
+
+    def _close_table(self, table: Any) -> None:
+        close_writer(table)

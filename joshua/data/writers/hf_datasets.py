@@ -14,21 +14,13 @@ import pyarrow as pa
 
 from joshua.data.episodes import DatasetSchema
 from joshua.data.writers import arrow_table
-from joshua.data.writers.files import FileEpisodeWriter
 
 
-class HFDatasetsWriter(FileEpisodeWriter):
+class HFDatasetsWriter(arrow_table.ArrowTableEpisodeWriter):
     format_name = "huggingface"
     extension = "arrow"
 
-    def _open_table(self, path: Path) -> Any:
-        return arrow_table.open_writer(datasets.arrow_writer.ArrowWriter, path, self.schema)
-
-    def _write_row(self, table: Any, row: dict[str, Any]) -> None:
-        arrow_table.write_row(table, row)
-
-    def _close_table(self, table: Any) -> None:
-        arrow_table.close_writer(table)
+    arrow_writer_cls = datasets.arrow_writer.ArrowWriter
 
     @classmethod
     def _read_rows(cls, path: Path, schema: DatasetSchema) -> list[dict[str, Any]]:

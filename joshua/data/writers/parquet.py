@@ -14,21 +14,13 @@ import pyarrow.parquet as pq
 
 from joshua.data.episodes import DatasetSchema
 from joshua.data.writers import arrow_table
-from joshua.data.writers.files import FileEpisodeWriter
 
 
-class ParquetEpisodeWriter(FileEpisodeWriter):
+class ParquetEpisodeWriter(arrow_table.ArrowTableEpisodeWriter):
     format_name = "parquet"
     extension = "parquet"
 
-    def _open_table(self, path: Path) -> Any:
-        return arrow_table.open_writer(datasets.arrow_writer.ParquetWriter, path, self.schema)
-
-    def _write_row(self, table: Any, row: dict[str, Any]) -> None:
-        arrow_table.write_row(table, row)
-
-    def _close_table(self, table: Any) -> None:
-        arrow_table.close_writer(table)
+    arrow_writer_cls = datasets.arrow_writer.ParquetWriter
 
     @classmethod
     def _read_rows(cls, path: Path, schema: DatasetSchema) -> list[dict[str, Any]]:
