@@ -56,9 +56,12 @@ def open_tracker(config: joshua_pb2.SystemConfig):
         raise ConfigError(f"ai.tracking.backend {backend!r} is not supported; allowed: {', '.join(BACKENDS)}")
     run_dir = Path(config.run.output_dir or ".")
     parent = find_parent_run(run_dir) if config.run.output_dir else None
+    run_name = config.ai.tracking.run_name or config.run.name or run_dir.name
+    if parent:  # a sweep job: its dir is the Hydra job number, which tells siblings apart in the UI
+        run_name = f"{run_name} #{run_dir.name}"
     tracker = MlflowTracker(
         config.ai.tracking,
-        run_name=config.ai.tracking.run_name or config.run.name or run_dir.name,
+        run_name=run_name,
         parent_run_id=parent,
         tags=run_tags(config),
     )
