@@ -14,6 +14,7 @@ from pathlib import Path
 from google.protobuf import json_format
 
 from joshua.config import SYSTEM_CONFIG_FILENAME, ConfigError
+from joshua.models.registry import model_type_name
 from joshua.proto import joshua_pb2
 from joshua.tracking.mlflow_tracker import PARENT_RUN_ENV, PARENT_RUN_FILE, MlflowTracker
 
@@ -39,9 +40,7 @@ def run_tags(config: joshua_pb2.SystemConfig) -> dict[str, str]:
         "operation_mode": joshua_pb2.OperationMode.Name(config.operation_mode),
     }
     if config.ai.HasField("model"):
-        tags["model"] = joshua_pb2.ModelType.Name(config.ai.model.type) if config.ai.model.type in (
-            joshua_pb2.ModelType.values()
-        ) else str(config.ai.model.type)
+        tags["model"] = model_type_name(config.ai.model.type)
     return {k: v for k, v in tags.items() if v}
 
 
