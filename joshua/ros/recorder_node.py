@@ -211,7 +211,7 @@ def run_node(config: joshua_pb2.SystemConfig, session: RecordingSession) -> Sess
     """Spin the recorder (and the teleoperator / simulated robot the config asks for) until the
     session stops, run.duration_s passes (the open episode is saved) or Ctrl-C / SIGTERM (it is not)."""
     import rclpy
-    from rclpy.executors import MultiThreadedExecutor
+    from rclpy.executors import SingleThreadedExecutor
 
     from joshua.ros.teleop import TerminalKeys, make_teleop
 
@@ -219,7 +219,10 @@ def run_node(config: joshua_pb2.SystemConfig, session: RecordingSession) -> Sess
     if started_rclpy:
         rclpy.init()
     recorder = RecorderNode(config, session)
-    executor = MultiThreadedExecutor(num_threads=2)
+    # One thread is enough (every callback only stores a message or applies a command; sampling runs
+    # in the clock thread), and rclpy's MultiThreadedExecutor busy-polls while a callback runs,
+    # eating the GIL the writer thread needs to save an episode.
+    executor = SingleThreadedExecutor()
     executor.add_node(recorder.node)
     teleop = make_teleop(config)
     if teleop is not None:

@@ -76,13 +76,14 @@ def call(node, name: str, timeout: float = 10.0) -> str:
     return future.result().message
 
 
-def wait_for(predicate, timeout: float = 15.0) -> None:
+def wait_for(predicate, timeout: float = 15.0, session=None) -> None:
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline:
         if predicate():
             return
         time.sleep(0.05)
-    raise AssertionError("timed out")
+    detail = f": {session.status()}, drops {dict(session.stats.drop_reasons)}" if session is not None else ""
+    raise AssertionError(f"timed out{detail}")
 
 
 @pytest.fixture
@@ -129,14 +130,14 @@ def test_recorder_node_records_what_was_published(tmp_path, own_domain):
     try:
         wait_for(lambda: len(robot.commands) > 5)  # the scripted teleoperator is driving
         assert call(robot.node, "/recorder/start") == "start: ok"
-        wait_for(lambda: session.status()["frames"] >= 20)
+        wait_for(lambda: session.status()["frames"] >= 20, session=session)
         assert call(robot.node, "/recorder/save") == "save: ok"
         # episode 1: started, thrown away, re-recorded through the control topic
         control.publish(String(data="start"))
-        wait_for(lambda: session.status()["state"] == "recording" and session.status()["frames"] >= 5)
+        wait_for(lambda: session.status()["state"] == "recording" and session.status()["frames"] >= 5, session=session)
         control.publish(String(data="rerecord"))
-        wait_for(lambda: session.stats.episodes_discarded == 1)
-        wait_for(lambda: session.status()["frames"] >= 10)
+        wait_for(lambda: session.stats.episodes_discarded == 1, session=session)
+        wait_for(lambda: session.status()["frames"] >= 10, session=session)
         assert call(robot.node, "/recorder/save") == "save: ok"
         assert "not recording" in call(robot.node, "/recorder/discard")
         control.publish(String(data="stop"))
