@@ -10,7 +10,7 @@ the same plus two 224×224 rgb8 Images per cycle), one after the other, in the s
 * **echo** — a bare rclpy node (SingleThreadedExecutor, no decoding, no model): subscribes the same
   topics with the same QoS, and on each JointState publishes a 7-value Float64MultiArray reply and
   a std_msgs/Header trace carrying the JointState's stamp. Its round trip is the floor that
-  Python rclpy + Fast DDS on this machine allow.
+  Python rclpy + Fast DDS on this machine allow, written the way a plain rclpy node is written.
 * **node** — `joshua.ros.inference_node.run_node` with RandomNoise, ON_MESSAGE trigger on
   /joint_states (cameras required inputs in the `cameras` payload), enable_control on,
   publish_trace on: the real node, in its own process, as `infer.py` runs it.
@@ -66,7 +66,7 @@ def _env() -> None:
 # ---------------------------------------------------------------------------------------------
 
 
-def node_config(rate: float, payload: str):
+def node_config(rate: float, payload: str, trigger_depth: int = 0):
     from joshua.config import finalize
     from joshua.proto import joshua_pb2
 
@@ -86,7 +86,8 @@ def node_config(rate: float, payload: str):
     model.output_msg_type = "std_msgs/Float64MultiArray"
     model.output_qos.depth = DEPTH  # a long stall must not drop actions (the pairing counts them)
     model.random_noise.noise_lower_bound, model.random_noise.noise_upper_bound = -1.0, 1.0
-    model.input_topics.add(name=JOINT_TOPIC, msg_type="sensor_msgs/JointState", required=True)
+    trigger = model.input_topics.add(name=JOINT_TOPIC, msg_type="sensor_msgs/JointState", required=True)
+    trigger.qos.depth = trigger_depth  # 0 = the node's default (latest sample only)
     if payload == "cameras":
         for cam, topic in CAMERA_TOPICS.items():
             config.robot.cameras.add(
@@ -97,19 +98,19 @@ def node_config(rate: float, payload: str):
     return finalize(config)
 
 
-def serve_node(rate: float, payload: str, stats_out: str | None) -> int:
+def serve_node(rate: float, payload: str, stats_out: str | None, trigger_depth: int = 0) -> int:
     import logging
 
     from joshua.ros.inference_node import run_node
 
     logging.basicConfig(level=logging.WARNING, format="%(name)s: %(message)s")
-    stats = run_node(node_config(rate, payload), publish_trace=True)
+    stats = run_node(node_config(rate, payload, trigger_depth), publish_trace=True)
     if stats_out:
         Path(stats_out).write_text(json.dumps(stats.summary()))
     return 0
 
 
-def serve_echo(payload: str) -> int:
+def serve_echo(payload: str, trigger_depth: int = 0) -> int:
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
     from sensor_msgs.msg import Image, JointState
@@ -125,6 +126,9 @@ def serve_echo(payload: str) -> int:
     rclpy.init(context=context)
     node = rclpy.create_node("bench_echo", context=context)
     sensor = rosqos.input_qos(joshua_pb2.TopicConfig(msg_type="sensor_msgs/JointState"))
+    trigger_qos = rosqos.input_qos(
+        joshua_pb2.TopicConfig(msg_type="sensor_msgs/JointState", qos=joshua_pb2.QosConfig(depth=trigger_depth))
+    )
     reply = node.create_publisher(
         Float64MultiArray, ACTION_TOPIC, rosqos.make_qos(None, best_effort=False, depth=DEPTH)
     )
@@ -138,7 +142,7 @@ def serve_echo(payload: str) -> int:
         reply.publish(out)
         trace.publish(Header(stamp=msg.header.stamp))
 
-    node.create_subscription(JointState, JOINT_TOPIC, on_joints, sensor)
+    node.create_subscription(JointState, JOINT_TOPIC, on_joints, trigger_qos)
     if payload == "cameras":
         for name, topic in CAMERA_TOPICS.items():
             node.create_subscription(Image, topic, lambda m, n=name: latest.__setitem__(n, m), sensor)
@@ -274,7 +278,14 @@ def _cpu_seconds(pid: int) -> float:
 
 
 def run_segment(
-    driver: Driver, target: str, rate: float, payload: str, seconds: float, warmup: float, stats_file: Path
+    driver: Driver,
+    target: str,
+    rate: float,
+    payload: str,
+    seconds: float,
+    warmup: float,
+    stats_file: Path,
+    trigger_depth: int = 0,
 ) -> dict:
     """Start the target, warm up, measure `seconds`, stop it. Raw samples, not yet summarised."""
     cmd = [
@@ -286,6 +297,8 @@ def run_segment(
         str(rate),
         "--payload",
         payload,
+        "--trigger-depth",
+        str(trigger_depth),
     ]
     if target == "node":
         cmd += ["--stats-out", str(stats_file)]
@@ -329,7 +342,7 @@ def run_segment(
     }
 
 
-def summarise(target: str, rate: float, payload: str, parts: list[dict]) -> dict:
+def summarise(target: str, rate: float, payload: str, parts: list[dict], trigger_depth: int = 0) -> dict:
     lat = np.array([x for p in parts for x in p["latencies_ms"]])
     sent = sum(p["sent"] for p in parts)
     period_ms = 1e3 / rate
@@ -337,6 +350,7 @@ def summarise(target: str, rate: float, payload: str, parts: list[dict]) -> dict
         "target": target,
         "rate_hz": rate,
         "payload": payload,
+        "trigger_depth": trigger_depth or 1,
         "segments": len(parts),
         "sent": sent,
         "paired": int(lat.size),
@@ -366,17 +380,18 @@ def measure_pair(
     tmp: Path,
     segments: int,
     targets: list[str],
+    trigger_depth: int = 0,
 ) -> list[dict]:
     """echo and node alternate in `segments` slices of duration/segments each, so a change in the
     machine's background load hits both alike; each target gets `duration` seconds in total."""
     parts: dict[str, list[dict]] = {t: [] for t in targets}
     for k in range(segments):
         for target in targets:
-            stats_file = tmp / f"{target}_{payload}_{int(rate)}_{k}.json"
+            stats_file = tmp / f"{target}_{payload}_{int(rate)}_{trigger_depth}_{k}.json"
             parts[target].append(
-                run_segment(driver, target, rate, payload, duration / segments, warmup, stats_file)
+                run_segment(driver, target, rate, payload, duration / segments, warmup, stats_file, trigger_depth)
             )
-    return [summarise(t, rate, payload, parts[t]) for t in targets]
+    return [summarise(t, rate, payload, parts[t], trigger_depth) for t in targets]
 
 
 def markdown(results: list[dict], meta: dict) -> str:
@@ -385,17 +400,17 @@ def markdown(results: list[dict], meta: dict) -> str:
         f"({meta['segments']} alternating echo/node segments, each after {meta['warmup_s']:g} s warm-up); "
         f"1-min load average at start {meta['loadavg_start']}, at end {meta['loadavg_end']}.",
         "",
-        "| rate | payload | target | sent | missed | late (>1 period) | p50 ms | p95 ms | p99 ms | max ms | CPU % | load | p99 / echo p99 |",
-        "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
+        "| rate | payload | depth | target | sent | missed | late (>1 period) | p50 ms | p95 ms | p99 ms | max ms | CPU % | load | p99 / echo p99 |",
+        "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
     ]
-    echo = {(r["rate_hz"], r["payload"]): r for r in results if r["target"] == "echo"}
+    echo = {(r["rate_hz"], r["payload"], r["trigger_depth"]): r for r in results if r["target"] == "echo"}
     for r in results:
-        base = echo.get((r["rate_hz"], r["payload"]))
+        base = echo.get((r["rate_hz"], r["payload"], r["trigger_depth"]))
         ratio = ""
-        if r["target"] == "node" and base and base.get("p99_ms") and r.get("p99_ms"):
+        if r["target"] != "echo" and base and base.get("p99_ms") and r.get("p99_ms"):
             ratio = f"{r['p99_ms'] / base['p99_ms']:.2f}×"
         lines.append(
-            f"| {r['rate_hz']:g} Hz | {r['payload']} | {r['target']} | {r['sent']} | {r['missed']} | {r['late']} | "
+            f"| {r['rate_hz']:g} Hz | {r['payload']} | {r['trigger_depth']} | {r['target']} | {r['sent']} | {r['missed']} | {r['late']} | "
             f"{r.get('p50_ms', '-')} | {r.get('p95_ms', '-')} | {r.get('p99_ms', '-')} | {r.get('max_ms', '-')} | "
             f"{r['cpu_percent']} | {r['load_1min']} | {ratio} |"
         )
@@ -413,18 +428,24 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--payloads", default="joints,cameras", help="joints, cameras")
     parser.add_argument("--targets", default="echo,node", help="echo, node")
     parser.add_argument(
+        "--trigger-depths",
+        default="1",
+        help="history depth(s) of the triggering JointState subscription, both targets (1 = latest only)",
+    )
+    parser.add_argument(
         "--out", default="outputs/bench_ros/latency.json", help="JSON results (a .md table beside it)"
     )
     parser.add_argument("--serve", choices=["echo", "node"], help=argparse.SUPPRESS)
+    parser.add_argument("--trigger-depth", type=int, default=0, help=argparse.SUPPRESS)
     parser.add_argument("--rate", type=float, default=30.0, help=argparse.SUPPRESS)
     parser.add_argument("--payload", default="joints", help=argparse.SUPPRESS)
     parser.add_argument("--stats-out", help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
     _env()
     if args.serve == "echo":
-        return serve_echo(args.payload)
+        return serve_echo(args.payload, args.trigger_depth)
     if args.serve == "node":
-        return serve_node(args.rate, args.payload, args.stats_out)
+        return serve_node(args.rate, args.payload, args.stats_out, args.trigger_depth)
 
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
@@ -443,21 +464,19 @@ def main(argv: list[str] | None = None) -> int:
     driver = Driver()
     results = []
     try:
-        for payload in args.payloads.split(","):
-            for rate in (float(r) for r in args.rates.split(",")):
-                pair = measure_pair(
-                    driver,
-                    rate,
-                    payload,
-                    args.duration,
-                    args.warmup,
-                    tmp,
-                    args.segments,
-                    args.targets.split(","),
-                )
-                for result in pair:
-                    results.append(result)
-                    print(json.dumps({k: v for k, v in result.items() if k != "node_stats"}), flush=True)
+        rows = [
+            (payload, float(rate), int(depth))
+            for depth in args.trigger_depths.split(",")
+            for payload in args.payloads.split(",")
+            for rate in args.rates.split(",")
+        ]
+        for payload, rate, depth in rows:
+            pair = measure_pair(
+                driver, rate, payload, args.duration, args.warmup, tmp, args.segments, args.targets.split(","), depth
+            )
+            for result in pair:
+                results.append(result)
+                print(json.dumps({k: v for k, v in result.items() if k != "node_stats"}), flush=True)
     finally:
         driver.close()
     meta["loadavg_end"] = " ".join(f"{x:.2f}" for x in os.getloadavg())

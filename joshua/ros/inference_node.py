@@ -62,6 +62,7 @@ from joshua.models.registry import build_model, model_type_name
 from joshua.proto import joshua_pb2
 from joshua.ros import io as rosio
 from joshua.ros import qos as rosqos
+from joshua.ros.executors import make_executor, spin_until
 from joshua.ros.sync import LatestCache, check_fresh, stale_ages_ms
 
 log = logging.getLogger("joshua.ros.inference")
@@ -331,9 +332,7 @@ class InferenceNode(_Node):
             return
         self._state = "running"
         if self._cycle_node is not None:
-            from rclpy.executors import SingleThreadedExecutor
-
-            self._cycle_executor = SingleThreadedExecutor(context=self.context)
+            self._cycle_executor = make_executor(self.context)
             self._cycle_executor.add_node(self._cycle_node)
             target = self._spin_cycle
         else:
@@ -703,7 +702,6 @@ def run_node(
     run, not the start-up. Returns the run's CycleStats (the caller prints the summary).
     """
     import rclpy
-    from rclpy.executors import SingleThreadedExecutor
 
     stop = threading.Event()
     received: dict = {}
@@ -711,6 +709,7 @@ def run_node(
     context = rclpy.Context()
     rclpy.init(context=context)
     sim = node = executor = spinner = None
+    spinning = threading.Event()  # set: the input executor's thread stops
     stats = CycleStats()
     try:
         if config.run.with_sim:
@@ -723,9 +722,9 @@ def run_node(
             max_cycles=config.run.max_cycles,
         )
         stats = node.stats
-        executor = SingleThreadedExecutor(context=context)
+        executor = make_executor(context)
         executor.add_node(node)
-        spinner = threading.Thread(target=executor.spin, name="joshua-ros", daemon=True)
+        spinner = threading.Thread(target=spin_until, args=(executor, spinning), name="joshua-ros", daemon=True)
         spinner.start()
         mc = config.ai.model
         log.info(
@@ -758,10 +757,13 @@ def run_node(
             signal.signal(sig, handler)
         if node is not None:
             node.stop()
+        spinning.set()
         if executor is not None:
-            executor.shutdown(timeout_sec=1.0)
+            executor.wake()
         if spinner is not None:
             spinner.join(1.0)
+        if executor is not None:
+            executor.shutdown(timeout_sec=1.0)
         if node is not None:
             node.destroy_node()
         context.try_shutdown()
