@@ -7,11 +7,12 @@ defaults:
   - task: ant          # conf/task/*.yaml, package ai.training.task
   - backend: mjx       # conf/backend/*.yaml: PPO hyperparameters under `backend`
   - tracking: mlflow   # conf/tracking/*.yaml (mlflow | none), under `tracking`, copied to ai.tracking
+  - optional task_port: ${backend}_${task}   # conf/task_port/: backend=isaac task=ant → the Isaac Lab Ant port
   - _self_
   - experiment: null       # conf/experiment/*.yaml: `# @package _global_` overrides of a whole setup
   - hparams_search: null   # conf/hparams_search/*.yaml: Optuna sweeps (`-m hparams_search=reach_optuna`)
 
-_aliases_: [backend, seed, resume, viewer, tracking]
+_aliases_: [backend, seed, resume, viewer, tracking, policy, dataset]   # policy, dataset: backend=lerobot
 seed: 0
 resume: ""             # a run dir (or checkpoint dir) to continue from
 viewer: none           # none | video (mp4 every video_interval updates + at the end) | live
@@ -31,7 +32,7 @@ ai:
     video_interval: 0      # updates between videos (0 = only at the end when viewer != none)
 
 run:
-  name: train_${ai.training.task.name}
+  name: train_${oc.select:ai.training.task.name,${ai.training.backend}}   # backend=lerobot has no task
   log_level: INFO
 
 hydra:

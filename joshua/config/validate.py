@@ -7,6 +7,7 @@ gives back the identical message, and the written .pbtxt holds every value the r
 from __future__ import annotations
 
 import math
+import re
 
 from joshua.config.errors import ConfigError
 from joshua.proto import joshua_pb2
@@ -25,6 +26,8 @@ INPUT_MSG_TYPES = (
     "sensor_msgs/CompressedImage",
     "sensor_msgs/JointState",
     "std_msgs/String",
+    "geometry_msgs/PointStamped",  # a vector into Observation.extras[key] (e.g. a goal position)
+    "std_msgs/Float64MultiArray",
 )
 OUTPUT_MSG_TYPES = (
     "std_msgs/Float64MultiArray",
@@ -132,6 +135,65 @@ def _validate_model(model: ModelConfig, robot: joshua_pb2.RobotConfig) -> None:
         )
 
 
+_HOST_PORT = re.compile(r"^(\[[0-9a-fA-F:.]+\]|[^\s:\[\]]+):(\d{1,5})$")
+
+
+def validate_distributed(dist: joshua_pb2.DistributedConfig, path: str = "ai.training.distributed") -> None:
+    """A multi-process run needs a host:port coordinator (or auto_detect) and a process id below
+    num_processes."""
+    if dist.coordinator_address:
+        match = _HOST_PORT.match(dist.coordinator_address)
+        _require(match is not None and 0 < int(match.group(2)) < 65536,
+                 f"{path}.coordinator_address {dist.coordinator_address!r}: expected host:port "
+                 "(e.g. 10.0.0.1:1234), the address of process 0")
+    _require(dist.num_processes <= 1 or bool(dist.coordinator_address) or dist.auto_detect,
+             f"{path}.coordinator_address is required when {path}.num_processes = {dist.num_processes} "
+             f"(host:port of process 0), or set {path}.auto_detect: true on SLURM / Open MPI")
+    _require(not dist.coordinator_address or dist.num_processes > 0 or dist.auto_detect,
+             f"{path}.num_processes is required with {path}.coordinator_address (the number of processes "
+             f"that join), or set {path}.auto_detect: true to take it from the cluster")
+    _require(dist.num_processes == 0 or dist.process_id < dist.num_processes,
+             f"{path}.process_id = {dist.process_id}: must be < {path}.num_processes = {dist.num_processes} "
+             "(ids run 0 .. num_processes-1)")
+    _finite_non_negative(dist.initialization_timeout_s, f"{path}.initialization_timeout_s")
+    _require(len(set(dist.local_device_ids)) == len(dist.local_device_ids),
+             f"{path}.local_device_ids {list(dist.local_device_ids)}: ids must be unique")
+
+
+LEROBOT_DEVICES = ("auto", "cpu", "cuda", "mps")
+
+
+def _validate_lerobot_training(training: joshua_pb2.TrainingConfig) -> None:
+    """backend=lerobot: what can be checked before the dataset is opened (joshua/train/finetune checks the rest)."""
+    settings = training.lerobot
+    _require(
+        bool(settings.dataset.root),
+        "ai.training.lerobot.dataset.root is required: the LeRobot dataset folder, e.g. "
+        "`python train.py backend=lerobot dataset.root=outputs/record/<run>/dataset`",
+    )
+    _require(
+        bool(settings.policy.type or settings.policy.path or training.resume),
+        "ai.training.lerobot.policy: give policy.type (policy=smolvla|act|diffusion) to train from scratch, "
+        "or policy.path to fine-tune a checkpoint",
+    )
+    overlap = sorted(set(settings.dataset.episodes) & set(settings.dataset.val_episodes))
+    _require(
+        not overlap,
+        f"ai.training.lerobot.dataset: episodes {overlap} are in both episodes and val_episodes",
+    )
+    _require(
+        not settings.rename_map or bool(settings.policy.path or training.resume),
+        "ai.training.lerobot.rename_map renames dataset keys to a checkpoint's; a policy trained from scratch "
+        "takes the dataset's names (leave rename_map empty or give policy.path)",
+    )
+    device = settings.device or "auto"
+    _require(
+        device.split(":")[0] in LEROBOT_DEVICES,
+        f"ai.training.lerobot.device {device!r}: expected one of {', '.join(LEROBOT_DEVICES)} (cuda:N for one GPU)",
+    )
+    _finite_non_negative(settings.learning_rate, "ai.training.lerobot.learning_rate")
+
+
 def validate(config: SystemConfig) -> SystemConfig:
     """Raise ConfigError naming the first field that is missing or out of range."""
     if config.operation_mode == joshua_pb2.OPERATION_MODE_UNSPECIFIED:
@@ -146,6 +208,10 @@ def validate(config: SystemConfig) -> SystemConfig:
         from joshua.data.settings import validate_data_store
 
         validate_data_store(config)
+    if config.operation_mode == joshua_pb2.TRAINING and config.ai.training.HasField("distributed"):
+        validate_distributed(config.ai.training.distributed)
+    if config.operation_mode == joshua_pb2.TRAINING and config.ai.training.backend == "lerobot":
+        _validate_lerobot_training(config.ai.training)
     return config
 
 

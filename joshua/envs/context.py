@@ -53,6 +53,7 @@ class TaskContext:
     target_mocap: int = -1              # mocap index showing info["target"] (-1: none)
     default_target: np.ndarray = field(default_factory=lambda: np.zeros(3))
     params: dict[str, Any] = field(default_factory=dict)
+    action_limit: float = 1.0           # actions are clipped to ±this (Isaac ports: effort limit / (gear·scale))
 
     @property
     def action_size(self) -> int:
@@ -83,7 +84,7 @@ class TaskContext:
         )
 
     def action_to_ctrl(self, action: jax.Array) -> jax.Array:
-        action = jnp.clip(action, -1.0, 1.0)
+        action = jnp.clip(action, -self.action_limit, self.action_limit)
         if self.action_mode == "torque":
             return action
         ctrl = self.action_center + self.action_scale * action
@@ -94,3 +95,35 @@ class TaskContext:
         if self.action_mode == "torque":
             return np.asarray(ctrl)
         return (np.asarray(ctrl) - self.action_center) / self.action_scale
+
+
+def floating_torque_context(
+    name: str, model: mujoco.MjModel, dt: float, episode_length: int, joints: list[int],
+    init_qpos: np.ndarray, params: dict[str, Any], points: dict[str, tuple[str, int]] | None = None, **extra: Any,
+) -> TaskContext:
+    """A legged robot on a free root joint, its actuators driven by torque (ctrl = action): the
+    context ant, isaac_ant and trileg share; `joints` are the controlled joints' ids."""
+    root = next(j for j in range(model.njnt) if model.jnt_type[j] == mujoco.mjtJoint.mjJNT_FREE)
+    return TaskContext(
+        name=name,
+        mj_model=model,
+        dt=dt,
+        episode_length=episode_length,
+        joint_names=[mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_JOINT, j) for j in joints],
+        joint_qpos=np.array([model.jnt_qposadr[j] for j in joints]),
+        joint_qvel=np.array([model.jnt_dofadr[j] for j in joints]),
+        init_qpos=init_qpos,
+        init_qvel=np.zeros(model.nv),
+        init_ctrl=np.zeros(model.nu),
+        action_mode="torque",
+        action_center=np.zeros(model.nu),
+        action_scale=np.ones(model.nu),
+        ctrl_lower=model.actuator_ctrlrange[:, 0].copy(),
+        ctrl_upper=model.actuator_ctrlrange[:, 1].copy(),
+        points={"root": ("body", int(model.jnt_bodyid[root])), **(points or {})},
+        root_qpos=int(model.jnt_qposadr[root]),
+        root_qvel=int(model.jnt_dofadr[root]),
+        params=dict(params),
+        **extra,
+    )
+

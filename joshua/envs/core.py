@@ -167,8 +167,14 @@ class MjxEnv:
                 log.warning("%s: reward term %s has weight 0 (it adds nothing)", path, key)
         if not self.observations:
             raise ConfigError(f"{path}.observations: at least one observation term is required")
-        self.model = mjx.put_model(self.mj_model)
-        self._data0 = mjx.make_data(self.model)
+        # This process's device (MJX's default, jax.devices()[0], is process 0's in a multi-process
+        # run), then uncommitted: jit may use the constants on any mesh (committed, they clash with
+        # envs sharded over several devices).
+        device = jax.local_devices()[0]
+        uncommit = lambda tree: jax.tree.map(lambda x: jnp.asarray(np.asarray(x)) if isinstance(x, jax.Array) else x,  # noqa: E731
+                                             tree)
+        self.model = uncommit(mjx.put_model(self.mj_model, device=device))
+        self._data0 = uncommit(mjx.make_data(self.model, device=device))
         self._reset_physics = (
             mjx.forward if any(t.name in NEEDS_FORWARD for t in self.observations) else mjx.kinematics
         )
@@ -176,6 +182,7 @@ class MjxEnv:
         self.action_size = self.ctx.action_size
         self.observation_size = int(jax.eval_shape(self.reset, jax.random.PRNGKey(0)).obs.shape[0])
         self.observation_layout = self._layout()
+        self._check_sizes()
 
     # -- episode start -----------------------------------------------------------------------
     def _start(self, key: jax.Array) -> tuple[mjx.Data, dict[str, Any]]:
@@ -200,6 +207,7 @@ class MjxEnv:
             "step": jnp.zeros((), jnp.int32),
             "rng": keys[0],
             "episode_return": jnp.zeros(()),
+            "last_action": jnp.zeros(ctx.action_size),  # the action applied at the last step (0 at a start)
         }
         return data, info
 
@@ -223,16 +231,14 @@ class MjxEnv:
     # -- one control step --------------------------------------------------------------------
     def step(self, state: EnvState, action: jax.Array) -> EnvState:
         ctx = self.ctx
-        action = jnp.clip(action, -1.0, 1.0)
+        action = jnp.clip(action, -ctx.action_limit, ctx.action_limit)
         model = self._model_for(state.info["dr"])
         data0 = state.data
         data = data0.replace(ctrl=ctx.action_to_ctrl(action).astype(data0.ctrl.dtype))
         data = jax.lax.fori_loop(0, self.substeps, lambda _, d: mjx.step(model, d), data,
                                  unroll=self.unroll_substeps)
-        info = {**state.info, "step": state.info["step"] + 1}
+        info = {**state.info, "step": state.info["step"] + 1, "last_action": action}
         view = StepView(data, data0, action, info)
-        parts = {key: t.weight * t(ctx, view) for key, t in zip(self.reward_keys, self.rewards, strict=True)}
-        reward = sum(parts.values()) if parts else jnp.zeros(())
         diverged = ~(jnp.all(jnp.isfinite(data.qpos)) & jnp.all(jnp.isfinite(data.qvel)))
         terminated = diverged
         for t in self.terminations:
@@ -240,6 +246,13 @@ class MjxEnv:
         timed_out = info["step"] >= self.episode_length
         for t in self.truncations:
             timed_out = timed_out | t(ctx, view)
+        # Rewards see this step's termination (Isaac's death cost reads it).
+        reward_view = view._replace(info={**info, "terminated": terminated})
+        parts = {key: t.weight * t(ctx, reward_view) for key, t in zip(self.reward_keys, self.rewards, strict=True)}
+        reward = sum(parts.values()) if parts else jnp.zeros(())
+        for key, t in zip(self.reward_keys, self.rewards, strict=True):
+            if t.replaces_sum:  # where such a term is non-zero it is the whole reward (Isaac's death cost)
+                reward = jnp.where(parts[key] != 0, parts[key], reward)
         reward = jnp.where(diverged, 0.0, reward)
         done = (terminated | timed_out).astype(jnp.float32)
         truncation = (timed_out & ~terminated).astype(jnp.float32)
@@ -282,6 +295,16 @@ class MjxEnv:
             layout.append({"name": t.name, "size": size, "params": t.params})
         return layout
 
+    def _check_sizes(self) -> None:
+        """Task params may pin the sizes (Isaac's observation_space / action_space): a term list
+        that builds another size is a config error, not a silently different policy."""
+        for key, actual in (("observation_size", self.observation_size), ("action_size", self.action_size)):
+            expected = self.ctx.params.get(key)
+            if expected is not None and int(expected) != actual:
+                layout = ", ".join(f"{t['name']} {t['size']}" for t in self.observation_layout)
+                raise ConfigError(f"ai.training.task.params.{key}: {int(expected)} expected, the task gives "
+                                  f"{actual} (observations: {layout})")
+
     def _zero_metrics(self) -> dict[str, jax.Array]:
         metrics = {key: jnp.zeros(()) for key in self.reward_keys}
         metrics.update(episode_return=jnp.zeros(()), episode_length=jnp.zeros(()))
@@ -308,6 +331,7 @@ class MjxEnv:
             "observation_layout": self.observation_layout,
             "action_size": self.action_size,
             "action_mode": ctx.action_mode,
+            "action_limit": ctx.action_limit,
             "action_center": ctx.action_center.tolist(),
             "action_scale": ctx.action_scale.tolist(),
             "ctrl_lower": ctx.ctrl_lower.tolist(),

@@ -4,6 +4,7 @@ Models with heavy dependencies (torch, LeRobot, JAX) register lazily: their modu
 libraries only inside methods, so `import joshua.models` stays cheap.
 """
 
+from joshua.models.act import ACTModel  # registers ACT (LeRobot); torch/lerobot load on first use
 from joshua.models.base import ModelBase, ModelConfig
 from joshua.models.observation import Observation
 from joshua.models.ppo_policy import PPOPolicyModel  # registers PPO_POLICY (numpy inference)
@@ -12,6 +13,7 @@ from joshua.models.registry import ModelRegistry, ModelType, build_model
 from joshua.models.smolvla import SmolVLAModel  # registers SMOL_VLA; torch/lerobot load on first use
 
 __all__ = [
+    "ACTModel",
     "ModelBase",
     "ModelConfig",
     "ModelRegistry",

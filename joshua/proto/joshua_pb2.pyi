@@ -22,6 +22,7 @@ class ModelType(int, metaclass=_enum_type_wrapper.EnumTypeWrapper):
     RANDOM_NOISE: _ClassVar[ModelType]
     SMOL_VLA: _ClassVar[ModelType]
     PPO_POLICY: _ClassVar[ModelType]
+    ACT: _ClassVar[ModelType]
 OPERATION_MODE_UNSPECIFIED: OperationMode
 AI_INFERENCE: OperationMode
 TRAINING: OperationMode
@@ -31,6 +32,7 @@ UNKNOWN_MODEL: ModelType
 RANDOM_NOISE: ModelType
 SMOL_VLA: ModelType
 PPO_POLICY: ModelType
+ACT: ModelType
 
 class JointConfig(_message.Message):
     __slots__ = ("name", "lower", "upper", "max_velocity", "max_effort", "default_position")
@@ -65,20 +67,36 @@ class CameraConfig(_message.Message):
     def __init__(self, name: _Optional[str] = ..., topic: _Optional[str] = ..., width: _Optional[int] = ..., height: _Optional[int] = ..., encoding: _Optional[str] = ..., fps: _Optional[float] = ...) -> None: ...
 
 class RobotConfig(_message.Message):
-    __slots__ = ("name", "joints", "cameras", "joint_state_topic", "command_topic", "mjcf")
+    __slots__ = ("name", "joints", "cameras", "joint_state_topic", "command_topic", "mjcf", "sim")
     NAME_FIELD_NUMBER: _ClassVar[int]
     JOINTS_FIELD_NUMBER: _ClassVar[int]
     CAMERAS_FIELD_NUMBER: _ClassVar[int]
     JOINT_STATE_TOPIC_FIELD_NUMBER: _ClassVar[int]
     COMMAND_TOPIC_FIELD_NUMBER: _ClassVar[int]
     MJCF_FIELD_NUMBER: _ClassVar[int]
+    SIM_FIELD_NUMBER: _ClassVar[int]
     name: str
     joints: _containers.RepeatedCompositeFieldContainer[JointConfig]
     cameras: _containers.RepeatedCompositeFieldContainer[CameraConfig]
     joint_state_topic: str
     command_topic: str
     mjcf: str
-    def __init__(self, name: _Optional[str] = ..., joints: _Optional[_Iterable[_Union[JointConfig, _Mapping]]] = ..., cameras: _Optional[_Iterable[_Union[CameraConfig, _Mapping]]] = ..., joint_state_topic: _Optional[str] = ..., command_topic: _Optional[str] = ..., mjcf: _Optional[str] = ...) -> None: ...
+    sim: SimConfig
+    def __init__(self, name: _Optional[str] = ..., joints: _Optional[_Iterable[_Union[JointConfig, _Mapping]]] = ..., cameras: _Optional[_Iterable[_Union[CameraConfig, _Mapping]]] = ..., joint_state_topic: _Optional[str] = ..., command_topic: _Optional[str] = ..., mjcf: _Optional[str] = ..., sim: _Optional[_Union[SimConfig, _Mapping]] = ...) -> None: ...
+
+class SimConfig(_message.Message):
+    __slots__ = ("target_topic", "target_period_s", "target_low", "target_high", "seed")
+    TARGET_TOPIC_FIELD_NUMBER: _ClassVar[int]
+    TARGET_PERIOD_S_FIELD_NUMBER: _ClassVar[int]
+    TARGET_LOW_FIELD_NUMBER: _ClassVar[int]
+    TARGET_HIGH_FIELD_NUMBER: _ClassVar[int]
+    SEED_FIELD_NUMBER: _ClassVar[int]
+    target_topic: str
+    target_period_s: float
+    target_low: _containers.RepeatedScalarFieldContainer[float]
+    target_high: _containers.RepeatedScalarFieldContainer[float]
+    seed: int
+    def __init__(self, target_topic: _Optional[str] = ..., target_period_s: _Optional[float] = ..., target_low: _Optional[_Iterable[float]] = ..., target_high: _Optional[_Iterable[float]] = ..., seed: _Optional[int] = ...) -> None: ...
 
 class QosConfig(_message.Message):
     __slots__ = ("reliability", "durability", "depth")
@@ -107,18 +125,20 @@ class QosConfig(_message.Message):
     def __init__(self, reliability: _Optional[_Union[QosConfig.Reliability, str]] = ..., durability: _Optional[_Union[QosConfig.Durability, str]] = ..., depth: _Optional[int] = ...) -> None: ...
 
 class TopicConfig(_message.Message):
-    __slots__ = ("name", "msg_type", "qos", "required", "camera")
+    __slots__ = ("name", "msg_type", "qos", "required", "camera", "key")
     NAME_FIELD_NUMBER: _ClassVar[int]
     MSG_TYPE_FIELD_NUMBER: _ClassVar[int]
     QOS_FIELD_NUMBER: _ClassVar[int]
     REQUIRED_FIELD_NUMBER: _ClassVar[int]
     CAMERA_FIELD_NUMBER: _ClassVar[int]
+    KEY_FIELD_NUMBER: _ClassVar[int]
     name: str
     msg_type: str
     qos: QosConfig
     required: bool
     camera: str
-    def __init__(self, name: _Optional[str] = ..., msg_type: _Optional[str] = ..., qos: _Optional[_Union[QosConfig, _Mapping]] = ..., required: _Optional[bool] = ..., camera: _Optional[str] = ...) -> None: ...
+    key: str
+    def __init__(self, name: _Optional[str] = ..., msg_type: _Optional[str] = ..., qos: _Optional[_Union[QosConfig, _Mapping]] = ..., required: _Optional[bool] = ..., camera: _Optional[str] = ..., key: _Optional[str] = ...) -> None: ...
 
 class RandomNoiseParams(_message.Message):
     __slots__ = ("noise_lower_bound", "noise_upper_bound")
@@ -248,7 +268,7 @@ class TaskConfig(_message.Message):
     def __init__(self, name: _Optional[str] = ..., mjcf: _Optional[str] = ..., observations: _Optional[_Iterable[_Union[TermConfig, _Mapping]]] = ..., rewards: _Optional[_Iterable[_Union[TermConfig, _Mapping]]] = ..., terminations: _Optional[_Iterable[_Union[TermConfig, _Mapping]]] = ..., resets: _Optional[_Iterable[_Union[TermConfig, _Mapping]]] = ..., control_dt: _Optional[float] = ..., physics_substeps: _Optional[int] = ..., episode_length: _Optional[int] = ..., solver: _Optional[_Union[_struct_pb2.Struct, _Mapping]] = ..., auto_reset: _Optional[str] = ..., params: _Optional[_Union[_struct_pb2.Struct, _Mapping]] = ...) -> None: ...
 
 class PPOConfig(_message.Message):
-    __slots__ = ("num_envs", "total_timesteps", "num_steps", "learning_rate", "anneal_lr", "gamma", "gae_lambda", "update_epochs", "num_minibatches", "clip_coef", "clip_vloss", "ent_coef", "vf_coef", "max_grad_norm", "norm_adv", "normalize_observations", "reward_scale", "hidden_sizes", "activation", "target_kl", "init_log_std", "shared_backbone", "eval_envs")
+    __slots__ = ("num_envs", "total_timesteps", "num_steps", "learning_rate", "anneal_lr", "gamma", "gae_lambda", "update_epochs", "num_minibatches", "clip_coef", "clip_vloss", "ent_coef", "vf_coef", "max_grad_norm", "norm_adv", "normalize_observations", "reward_scale", "hidden_sizes", "activation", "target_kl", "init_log_std", "shared_backbone", "eval_envs", "lr_schedule", "desired_kl", "min_learning_rate", "max_learning_rate", "norm_adv_batch", "adam_eps")
     NUM_ENVS_FIELD_NUMBER: _ClassVar[int]
     TOTAL_TIMESTEPS_FIELD_NUMBER: _ClassVar[int]
     NUM_STEPS_FIELD_NUMBER: _ClassVar[int]
@@ -272,6 +292,12 @@ class PPOConfig(_message.Message):
     INIT_LOG_STD_FIELD_NUMBER: _ClassVar[int]
     SHARED_BACKBONE_FIELD_NUMBER: _ClassVar[int]
     EVAL_ENVS_FIELD_NUMBER: _ClassVar[int]
+    LR_SCHEDULE_FIELD_NUMBER: _ClassVar[int]
+    DESIRED_KL_FIELD_NUMBER: _ClassVar[int]
+    MIN_LEARNING_RATE_FIELD_NUMBER: _ClassVar[int]
+    MAX_LEARNING_RATE_FIELD_NUMBER: _ClassVar[int]
+    NORM_ADV_BATCH_FIELD_NUMBER: _ClassVar[int]
+    ADAM_EPS_FIELD_NUMBER: _ClassVar[int]
     num_envs: int
     total_timesteps: int
     num_steps: int
@@ -295,10 +321,16 @@ class PPOConfig(_message.Message):
     init_log_std: float
     shared_backbone: bool
     eval_envs: int
-    def __init__(self, num_envs: _Optional[int] = ..., total_timesteps: _Optional[int] = ..., num_steps: _Optional[int] = ..., learning_rate: _Optional[float] = ..., anneal_lr: _Optional[bool] = ..., gamma: _Optional[float] = ..., gae_lambda: _Optional[float] = ..., update_epochs: _Optional[int] = ..., num_minibatches: _Optional[int] = ..., clip_coef: _Optional[float] = ..., clip_vloss: _Optional[bool] = ..., ent_coef: _Optional[float] = ..., vf_coef: _Optional[float] = ..., max_grad_norm: _Optional[float] = ..., norm_adv: _Optional[bool] = ..., normalize_observations: _Optional[bool] = ..., reward_scale: _Optional[float] = ..., hidden_sizes: _Optional[_Iterable[int]] = ..., activation: _Optional[str] = ..., target_kl: _Optional[float] = ..., init_log_std: _Optional[float] = ..., shared_backbone: _Optional[bool] = ..., eval_envs: _Optional[int] = ...) -> None: ...
+    lr_schedule: str
+    desired_kl: float
+    min_learning_rate: float
+    max_learning_rate: float
+    norm_adv_batch: bool
+    adam_eps: float
+    def __init__(self, num_envs: _Optional[int] = ..., total_timesteps: _Optional[int] = ..., num_steps: _Optional[int] = ..., learning_rate: _Optional[float] = ..., anneal_lr: _Optional[bool] = ..., gamma: _Optional[float] = ..., gae_lambda: _Optional[float] = ..., update_epochs: _Optional[int] = ..., num_minibatches: _Optional[int] = ..., clip_coef: _Optional[float] = ..., clip_vloss: _Optional[bool] = ..., ent_coef: _Optional[float] = ..., vf_coef: _Optional[float] = ..., max_grad_norm: _Optional[float] = ..., norm_adv: _Optional[bool] = ..., normalize_observations: _Optional[bool] = ..., reward_scale: _Optional[float] = ..., hidden_sizes: _Optional[_Iterable[int]] = ..., activation: _Optional[str] = ..., target_kl: _Optional[float] = ..., init_log_std: _Optional[float] = ..., shared_backbone: _Optional[bool] = ..., eval_envs: _Optional[int] = ..., lr_schedule: _Optional[str] = ..., desired_kl: _Optional[float] = ..., min_learning_rate: _Optional[float] = ..., max_learning_rate: _Optional[float] = ..., norm_adv_batch: _Optional[bool] = ..., adam_eps: _Optional[float] = ...) -> None: ...
 
 class TrainingConfig(_message.Message):
-    __slots__ = ("backend", "task", "ppo", "seed", "output_dir", "resume", "save_interval", "log_interval", "video_interval", "viewer", "extra")
+    __slots__ = ("backend", "task", "ppo", "seed", "output_dir", "resume", "save_interval", "log_interval", "video_interval", "viewer", "distributed", "lerobot", "extra")
     BACKEND_FIELD_NUMBER: _ClassVar[int]
     TASK_FIELD_NUMBER: _ClassVar[int]
     PPO_FIELD_NUMBER: _ClassVar[int]
@@ -309,6 +341,8 @@ class TrainingConfig(_message.Message):
     LOG_INTERVAL_FIELD_NUMBER: _ClassVar[int]
     VIDEO_INTERVAL_FIELD_NUMBER: _ClassVar[int]
     VIEWER_FIELD_NUMBER: _ClassVar[int]
+    DISTRIBUTED_FIELD_NUMBER: _ClassVar[int]
+    LEROBOT_FIELD_NUMBER: _ClassVar[int]
     EXTRA_FIELD_NUMBER: _ClassVar[int]
     backend: str
     task: TaskConfig
@@ -320,8 +354,85 @@ class TrainingConfig(_message.Message):
     log_interval: int
     video_interval: int
     viewer: str
+    distributed: DistributedConfig
+    lerobot: LeRobotTrainingConfig
     extra: _struct_pb2.Struct
-    def __init__(self, backend: _Optional[str] = ..., task: _Optional[_Union[TaskConfig, _Mapping]] = ..., ppo: _Optional[_Union[PPOConfig, _Mapping]] = ..., seed: _Optional[int] = ..., output_dir: _Optional[str] = ..., resume: _Optional[str] = ..., save_interval: _Optional[int] = ..., log_interval: _Optional[int] = ..., video_interval: _Optional[int] = ..., viewer: _Optional[str] = ..., extra: _Optional[_Union[_struct_pb2.Struct, _Mapping]] = ...) -> None: ...
+    def __init__(self, backend: _Optional[str] = ..., task: _Optional[_Union[TaskConfig, _Mapping]] = ..., ppo: _Optional[_Union[PPOConfig, _Mapping]] = ..., seed: _Optional[int] = ..., output_dir: _Optional[str] = ..., resume: _Optional[str] = ..., save_interval: _Optional[int] = ..., log_interval: _Optional[int] = ..., video_interval: _Optional[int] = ..., viewer: _Optional[str] = ..., distributed: _Optional[_Union[DistributedConfig, _Mapping]] = ..., lerobot: _Optional[_Union[LeRobotTrainingConfig, _Mapping]] = ..., extra: _Optional[_Union[_struct_pb2.Struct, _Mapping]] = ...) -> None: ...
+
+class LeRobotTrainingConfig(_message.Message):
+    __slots__ = ("policy", "dataset", "steps", "batch_size", "num_workers", "log_interval", "save_interval", "eval_interval", "eval_batches", "learning_rate", "device", "amp", "rename_map")
+    class Policy(_message.Message):
+        __slots__ = ("type", "path", "overrides")
+        TYPE_FIELD_NUMBER: _ClassVar[int]
+        PATH_FIELD_NUMBER: _ClassVar[int]
+        OVERRIDES_FIELD_NUMBER: _ClassVar[int]
+        type: str
+        path: str
+        overrides: _struct_pb2.Struct
+        def __init__(self, type: _Optional[str] = ..., path: _Optional[str] = ..., overrides: _Optional[_Union[_struct_pb2.Struct, _Mapping]] = ...) -> None: ...
+    class Dataset(_message.Message):
+        __slots__ = ("root", "repo_id", "episodes", "val_episodes", "video_backend")
+        ROOT_FIELD_NUMBER: _ClassVar[int]
+        REPO_ID_FIELD_NUMBER: _ClassVar[int]
+        EPISODES_FIELD_NUMBER: _ClassVar[int]
+        VAL_EPISODES_FIELD_NUMBER: _ClassVar[int]
+        VIDEO_BACKEND_FIELD_NUMBER: _ClassVar[int]
+        root: str
+        repo_id: str
+        episodes: _containers.RepeatedScalarFieldContainer[int]
+        val_episodes: _containers.RepeatedScalarFieldContainer[int]
+        video_backend: str
+        def __init__(self, root: _Optional[str] = ..., repo_id: _Optional[str] = ..., episodes: _Optional[_Iterable[int]] = ..., val_episodes: _Optional[_Iterable[int]] = ..., video_backend: _Optional[str] = ...) -> None: ...
+    class RenameMapEntry(_message.Message):
+        __slots__ = ("key", "value")
+        KEY_FIELD_NUMBER: _ClassVar[int]
+        VALUE_FIELD_NUMBER: _ClassVar[int]
+        key: str
+        value: str
+        def __init__(self, key: _Optional[str] = ..., value: _Optional[str] = ...) -> None: ...
+    POLICY_FIELD_NUMBER: _ClassVar[int]
+    DATASET_FIELD_NUMBER: _ClassVar[int]
+    STEPS_FIELD_NUMBER: _ClassVar[int]
+    BATCH_SIZE_FIELD_NUMBER: _ClassVar[int]
+    NUM_WORKERS_FIELD_NUMBER: _ClassVar[int]
+    LOG_INTERVAL_FIELD_NUMBER: _ClassVar[int]
+    SAVE_INTERVAL_FIELD_NUMBER: _ClassVar[int]
+    EVAL_INTERVAL_FIELD_NUMBER: _ClassVar[int]
+    EVAL_BATCHES_FIELD_NUMBER: _ClassVar[int]
+    LEARNING_RATE_FIELD_NUMBER: _ClassVar[int]
+    DEVICE_FIELD_NUMBER: _ClassVar[int]
+    AMP_FIELD_NUMBER: _ClassVar[int]
+    RENAME_MAP_FIELD_NUMBER: _ClassVar[int]
+    policy: LeRobotTrainingConfig.Policy
+    dataset: LeRobotTrainingConfig.Dataset
+    steps: int
+    batch_size: int
+    num_workers: int
+    log_interval: int
+    save_interval: int
+    eval_interval: int
+    eval_batches: int
+    learning_rate: float
+    device: str
+    amp: bool
+    rename_map: _containers.ScalarMap[str, str]
+    def __init__(self, policy: _Optional[_Union[LeRobotTrainingConfig.Policy, _Mapping]] = ..., dataset: _Optional[_Union[LeRobotTrainingConfig.Dataset, _Mapping]] = ..., steps: _Optional[int] = ..., batch_size: _Optional[int] = ..., num_workers: _Optional[int] = ..., log_interval: _Optional[int] = ..., save_interval: _Optional[int] = ..., eval_interval: _Optional[int] = ..., eval_batches: _Optional[int] = ..., learning_rate: _Optional[float] = ..., device: _Optional[str] = ..., amp: _Optional[bool] = ..., rename_map: _Optional[_Mapping[str, str]] = ...) -> None: ...
+
+class DistributedConfig(_message.Message):
+    __slots__ = ("coordinator_address", "num_processes", "process_id", "local_device_ids", "initialization_timeout_s", "auto_detect")
+    COORDINATOR_ADDRESS_FIELD_NUMBER: _ClassVar[int]
+    NUM_PROCESSES_FIELD_NUMBER: _ClassVar[int]
+    PROCESS_ID_FIELD_NUMBER: _ClassVar[int]
+    LOCAL_DEVICE_IDS_FIELD_NUMBER: _ClassVar[int]
+    INITIALIZATION_TIMEOUT_S_FIELD_NUMBER: _ClassVar[int]
+    AUTO_DETECT_FIELD_NUMBER: _ClassVar[int]
+    coordinator_address: str
+    num_processes: int
+    process_id: int
+    local_device_ids: _containers.RepeatedScalarFieldContainer[int]
+    initialization_timeout_s: float
+    auto_detect: bool
+    def __init__(self, coordinator_address: _Optional[str] = ..., num_processes: _Optional[int] = ..., process_id: _Optional[int] = ..., local_device_ids: _Optional[_Iterable[int]] = ..., initialization_timeout_s: _Optional[float] = ..., auto_detect: _Optional[bool] = ...) -> None: ...
 
 class TrackingConfig(_message.Message):
     __slots__ = ("backend", "uri", "experiment", "run_name", "tags")

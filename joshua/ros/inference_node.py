@@ -40,6 +40,7 @@ from __future__ import annotations
 
 import collections
 import contextlib
+import gc
 import itertools
 import logging
 import os
@@ -109,9 +110,9 @@ class InputSpec:
 
     topic: str
     msg_type: str
-    kind: str  # image | compressed | joints | text
+    kind: str  # image | compressed | joints | text | vector
     required: bool
-    name: str  # camera name for images; topic otherwise
+    name: str  # camera name for images; the Observation.extras key for vectors; topic otherwise
     config: joshua_pb2.TopicConfig
 
 
@@ -120,6 +121,8 @@ _KINDS = {
     "sensor_msgs/CompressedImage": "compressed",
     "sensor_msgs/JointState": "joints",
     "std_msgs/String": "text",
+    "geometry_msgs/PointStamped": "vector",
+    "std_msgs/Float64MultiArray": "vector",
 }
 
 
@@ -129,9 +132,13 @@ def resolve_inputs(config: joshua_pb2.SystemConfig) -> list[InputSpec]:
     for topic in config.ai.model.input_topics:
         kind = _KINDS.get(topic.msg_type)
         if kind is None:
-            raise ValueError(f"input {topic.name}: unsupported msg_type {topic.msg_type!r}")
+            raise ValueError(
+                f"input {topic.name}: unsupported msg_type {topic.msg_type!r}; allowed: {', '.join(_KINDS)}"
+            )
         if kind in ("image", "compressed"):
             name = topic.camera or cameras_by_topic.get(topic.name) or topic.name.strip("/").replace("/", "_")
+        elif kind == "vector":
+            name = topic.key or topic.name
         else:
             name = topic.name
         specs.append(InputSpec(topic.name, topic.msg_type, kind, topic.required, name, topic))
@@ -266,6 +273,10 @@ class InferenceNode(_Node):
             decode = rosio.image_msg_to_array
         elif kind == "compressed":
             decode = rosio.compressed_image_msg_to_array
+        elif kind == "vector" and spec.msg_type == "geometry_msgs/PointStamped":
+            decode = rosio.point_msg_to_array
+        elif kind == "vector":
+            decode = rosio.float64_multiarray_to_array
         else:
             decode = rosio.string_msg_to_text
 
@@ -443,6 +454,8 @@ class InferenceNode(_Node):
                     have_joints = True
                 else:
                     obs.extras[spec.topic] = entry.value.positions
+            elif spec.kind == "vector":
+                obs.extras[spec.name] = entry.value
             elif spec.kind == "text" and entry.value:
                 obs.task = entry.value
         return obs
@@ -722,6 +735,11 @@ def run_node(
             max_cycles=config.run.max_cycles,
         )
         stats = node.stats
+        # Everything built so far (imports, model, node) lives as long as the process: move it out
+        # of the cyclic collector's reach, so a full collection during a cycle walks only what the
+        # cycles allocate (~0.01 ms) instead of ~30k objects (~5–15 ms, a p99 spike at 200 Hz).
+        gc.collect()
+        gc.freeze()
         executor = make_executor(context)
         executor.add_node(node)
         spinner = threading.Thread(target=spin_until, args=(executor, spinning), name="joshua-ros", daemon=True)

@@ -408,6 +408,22 @@ def float64_multiarray_to_array(msg: Any, expected: int | None = None) -> np.nda
     return values
 
 
+def point_msg_to_array(msg: Any) -> np.ndarray:
+    """geometry_msgs/PointStamped (or Point) → (3,) float64 x, y, z; NaN/inf is rejected."""
+    point = getattr(msg, "point", msg)
+    values = np.array([point.x, point.y, point.z], dtype=np.float64)
+    if not np.all(np.isfinite(values)):
+        raise MessageError(f"PointStamped has non-finite coordinates {values.tolist()}")
+    return values
+
+
+def array_to_point_msg(xyz: Sequence[float], stamp: Any = None, frame_id: str = "world"):
+    from geometry_msgs.msg import Point, PointStamped
+
+    x, y, z = (float(v) for v in xyz)
+    return PointStamped(header=_header(stamp, frame_id), point=Point(x=x, y=y, z=z))
+
+
 def _duration(seconds: float):
     from builtin_interfaces.msg import Duration
 

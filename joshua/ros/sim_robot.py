@@ -71,6 +71,9 @@ def resolve_mjcf(path: str) -> Path:
     raise FileNotFoundError(f"robot.mjcf: {path!r} not found (looked in {Path.cwd()} and {REPO_ROOT})")
 
 
+GOAL_BODY = "target"  # the mocap body sim_arm.xml draws as the goal marker
+
+
 class SimRobot:
     """The MuJoCo side, no ROS: joints/actuators/cameras by name, position targets, rendering."""
 
@@ -151,6 +154,21 @@ class SimRobot:
 
     def targets(self) -> np.ndarray:
         return np.array(self.data.ctrl[self.actuators])
+
+    def _goal_mocap(self) -> int:
+        mujoco = self.mujoco
+        body = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_BODY, GOAL_BODY)
+        mocap = int(self.model.body_mocapid[body]) if body >= 0 else -1
+        if mocap < 0:
+            raise ValueError(f"{self.path.name}: no mocap body {GOAL_BODY!r} to use as the goal marker")
+        return mocap
+
+    def goal(self) -> np.ndarray:
+        """The goal marker's position (the MJCF's mocap body "target"), world frame."""
+        return np.array(self.data.mocap_pos[self._goal_mocap()])
+
+    def set_goal(self, xyz: np.ndarray) -> None:
+        self.data.mocap_pos[self._goal_mocap()] = np.asarray(xyz, dtype=np.float64)
 
     def step(self, n: int = 1) -> None:
         self.mujoco.mj_step(self.model, self.data, nstep=n) if n > 1 else self.mujoco.mj_step(
@@ -321,6 +339,21 @@ class SimRobotNode(_Node):
             self.command_type,
             command_topic,
         )
+        self._goal_pub = None
+        sim_cfg = robot.sim
+        if sim_cfg.target_topic:
+            from geometry_msgs.msg import PointStamped
+
+            self.sim.goal()  # fail now if the MJCF has no goal marker
+            self._goal_pub = self.create_publisher(PointStamped, sim_cfg.target_topic, rosqos.sensor_publisher_qos(1))
+            self._goal_rng = np.random.default_rng(sim_cfg.seed)
+            self._goal_period = float(sim_cfg.target_period_s)
+            self._goal_box = (np.asarray(sim_cfg.target_low, np.float64), np.asarray(sim_cfg.target_high, np.float64))
+            if self._goal_period and not (self._goal_box[0].shape == self._goal_box[1].shape == (3,)):
+                raise ValueError("robot.sim.target_low / target_high need 3 values each (x, y, z) to move the goal")
+            log.info("goal marker on %s%s", sim_cfg.target_topic,
+                     f", moved every {self._goal_period:g} s" if self._goal_period else "")
+        self.goals_set = 0
         self._thread = threading.Thread(target=self._run, name="sim-physics", daemon=True)
         if start:
             self._thread.start()
@@ -408,6 +441,7 @@ class SimRobotNode(_Node):
         start = time.monotonic()
         steps = 0
         next_publish = start
+        next_goal = start
         try:
             while not self._stop.is_set():
                 now = time.monotonic()
@@ -416,6 +450,10 @@ class SimRobotNode(_Node):
                     self.lag_events += 1
                     steps = wanted - 1
                 with self._lock:
+                    if self._goal_pub is not None and self._goal_period and now >= next_goal:
+                        self.sim.set_goal(self._goal_rng.uniform(*self._goal_box))
+                        self.goals_set += 1
+                        next_goal = now + self._goal_period
                     if self._trajectory is not None:
                         target, finished = self._trajectory.at(time.time())
                         sim.data.ctrl[sim.actuators] = target
@@ -426,10 +464,13 @@ class SimRobotNode(_Node):
                         sim.step(n)
                         steps += n
                     positions, velocities, efforts = sim.positions(), sim.velocities(), sim.efforts()
+                    goal = sim.goal() if self._goal_pub is not None else None
                 stamp = time.time()
                 self._joint_pub.publish(
                     rosio.arrays_to_joint_state(self.joint_names, positions, velocities, efforts, stamp=stamp)
                 )
+                if goal is not None:
+                    self._goal_pub.publish(rosio.array_to_point_msg(goal, stamp=stamp))
                 self.ready.set()
                 for cam in self.cameras:
                     if now < next_frame[cam.name]:

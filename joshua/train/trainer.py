@@ -6,6 +6,9 @@ line and reports through the tracker; every `save_interval` updates (and at the 
 checkpoint, every `video_interval` updates (and at the end) a rollout video. `resume=<dir>`
 restores params, optimiser state, normaliser, RNG and step counters from the newest checkpoint
 there and continues to total_timesteps.
+
+`lerobot`: imitation learning on a LeRobot v3 dataset (joshua/train/lerobot_finetune.py); its
+TrainResult counts optimizer steps in `env_steps` and samples/s in `sps`.
 """
 
 from __future__ import annotations
@@ -26,7 +29,7 @@ from joshua.config.errors import ConfigError
 from joshua.proto import joshua_pb2
 
 log = logging.getLogger(__name__)
-BACKENDS = ("mjx",)
+BACKENDS = ("mjx", "isaac", "lerobot")  # isaac: Isaac-ported tasks and rsl_rl-style PPO on the same MJX trainer
 VIEWERS = ("none", "video", "live")
 
 
@@ -46,15 +49,23 @@ class TrainResult:
 
 def run_training(config: joshua_pb2.SystemConfig) -> TrainResult:
     """One tracked run: the tracker opens first, so any error after it (a bad term name, a
-    diverged update) marks the run FAILED with the error, and Ctrl-C marks it KILLED."""
-    from joshua.tracking import make_tracker
+    diverged update) marks the run FAILED with the error, and Ctrl-C marks it KILLED. Only joining a
+    multi-process group (`ai.training.distributed`) comes before it, so that only process 0 tracks."""
+    from joshua.tracking import NullTracker, make_tracker
+    from joshua.train.distributed import initialize_from_config, is_primary
 
-    with make_tracker(config) as tracker:
+    if (config.ai.training.backend or "mjx") != "lerobot":  # JAX backends: only process 0 of several tracks
+        initialize_from_config(config.ai.training)
+    with (make_tracker(config) if is_primary() else NullTracker()) as tracker:
         backend = config.ai.training.backend or "mjx"
         if backend not in BACKENDS:
             raise ConfigError(
                 f"ai.training.backend {backend!r} is not supported here; allowed: {', '.join(BACKENDS)}"
             )
+        if backend == "lerobot":
+            from joshua.train.lerobot_finetune import train_lerobot  # torch + LeRobot only when asked for
+
+            return train_lerobot(config, tracker)
         return train_mjx(config, tracker)
 
 
@@ -102,11 +113,17 @@ def _scalar_dict(metrics: dict[str, Any]) -> dict[str, float]:
 def train_mjx(config: joshua_pb2.SystemConfig, tracker) -> TrainResult:
     from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 
+    from joshua.tracking import NullTracker
     from joshua.train import checkpoint as ckpt
+    from joshua.train.distributed import initialize_from_config, is_primary, process_0_decides
     from joshua.train.ppo.rollout import evaluate
     from joshua.train.ppo.update import init_train_state, make_mesh, replicate, reset_envs
 
     tc = config.ai.training
+    initialize_from_config(tc)  # idempotent; before make_mesh, so the mesh spans every process's devices
+    primary = is_primary()  # process 0 writes checkpoints, videos and tracking; all run the update
+    if not primary:
+        tracker = NullTracker()
     if not tc.task.name:
         raise ConfigError("ai.training.task.name is required (e.g. task=reach)")
     viewer = tc.viewer or "none"
@@ -142,9 +159,9 @@ def train_mjx(config: joshua_pb2.SystemConfig, tracker) -> TrainResult:
     eval_fn = None
     if cfg.eval_envs:
         eval_fn = jax.jit(lambda p, n, k: evaluate(env, net.apply, p, n, k, cfg.eval_envs))
-    videos_on = viewer in ("video", "live") or tc.video_interval > 0
+    videos_on = primary and (viewer in ("video", "live") or tc.video_interval > 0)
     live = None
-    if viewer == "live":
+    if viewer == "live" and primary:
         from joshua.train.video import LiveViewer, can_open_viewer
 
         if can_open_viewer():
@@ -170,7 +187,8 @@ def train_mjx(config: joshua_pb2.SystemConfig, tracker) -> TrainResult:
         from joshua.train.video import render_mp4
 
         key = jax.random.fold_in(jax.random.PRNGKey(int(tc.seed)), int(state.update))
-        frames = jax.device_get(recorder(state.params, state.normalizer, key))
+        # host copies: the recording runs on this process's device only (no other process joins it)
+        frames = jax.device_get(recorder(*jax.device_get((state.params, state.normalizer)), key))
         if live is not None:
             live.play(frames, env.dt)
             return
@@ -184,7 +202,7 @@ def train_mjx(config: joshua_pb2.SystemConfig, tracker) -> TrainResult:
                       "num_devices": mesh.devices.size})
     with Progress(
         TextColumn("[bold]{task.description}"), BarColumn(), TextColumn("{task.fields[status]}"),
-        TimeElapsedColumn(), TimeRemainingColumn(), transient=False,
+        TimeElapsedColumn(), TimeRemainingColumn(), transient=False, disable=not primary,
     ) as progress:
         bar = progress.add_task(f"ppo {tc.task.name}", total=total, completed=start_update, status="compiling")
         t_log, steps_log = time.perf_counter(), int(state.env_steps)
@@ -206,7 +224,8 @@ def train_mjx(config: joshua_pb2.SystemConfig, tracker) -> TrainResult:
                     m.update(_scalar_dict(eval_fn(state.params, state.normalizer, ek)))
                     t_log = time.perf_counter()  # evaluation time is not training time
                 m["env_steps"] = float(steps)
-                m["learning_rate"] = cfg.learning_rate * ((1 - done_updates / total) if cfg.anneal_lr else 1.0)
+                # the adaptive schedule reports its own (stateful) rate
+                m.setdefault("learning_rate", cfg.learning_rate * ((1 - done_updates / total) if cfg.anneal_lr else 1.0))
                 history.append(m)
                 tracker.log_metrics(m, step=steps)
                 status = (f"{steps:,} steps  {m['sps']:,.0f} sps  return {m['episode_return']:.2f}  "
@@ -218,12 +237,12 @@ def train_mjx(config: joshua_pb2.SystemConfig, tracker) -> TrainResult:
                 progress.update(bar, completed=done_updates, status=status)
                 if not progress.console.is_terminal:  # logs and CI: one line per log interval
                     log.info("update %d/%d: %s", done_updates, total, status)
-            out_of_time = bool(max_seconds) and done_updates % log_every == 0 and (
+            out_of_time = bool(max_seconds) and done_updates % log_every == 0 and process_0_decides(
                 time.perf_counter() - t_start > max_seconds)
             if out_of_time and not last:
                 log.warning("max_seconds %.0f reached after %d updates; stopping", max_seconds, done_updates)
                 last = True
-            if (tc.save_interval and done_updates % tc.save_interval == 0) or last:
+            if primary and ((tc.save_interval and done_updates % tc.save_interval == 0) or last):
                 last_ckpt = ckpt.save_checkpoint(run_dir, state, metadata)
             if recorder is not None and ((tc.video_interval and done_updates % tc.video_interval == 0) or last):
                 make_video(f"update_{done_updates:06d}")

@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import json
 import shutil
-import socket
 import subprocess
 import sys
 
@@ -21,20 +20,8 @@ from joshua.inference import run_dry
 from joshua.models import ModelConfig, ModelRegistry, ModelType, Observation, SmolVLAModel, build_model
 from joshua.models.tiny_smolvla import make_checkpoint
 
+pytestmark = pytest.mark.usefixtures("no_network")  # tests/conftest.py: any hub access fails the test
 CAMERAS = ("camera1", "camera2")
-
-
-@pytest.fixture(autouse=True)
-def no_network(monkeypatch):
-    """Any attempt to open a network connection fails the test (local sockets stay allowed)."""
-    real_connect = socket.socket.connect
-
-    def guarded(self, address):
-        if self.family in (socket.AF_INET, socket.AF_INET6):
-            raise AssertionError(f"network access attempted: {address}")
-        return real_connect(self, address)
-
-    monkeypatch.setattr(socket.socket, "connect", guarded)
 
 
 @pytest.fixture(scope="module")

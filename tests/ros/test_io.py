@@ -250,3 +250,19 @@ def test_stamps():
     assert rosio.message_class("sensor_msgs/msg/Image") is Image
     with pytest.raises(ValueError):
         rosio.message_class("sensor_msgs/NoSuchThing")
+
+
+def test_point_stamped_round_trips_and_rejects_nan():
+    msg = rosio.array_to_point_msg([0.4, -0.1, 0.25], stamp=12.5)
+    np.testing.assert_array_equal(rosio.point_msg_to_array(msg), [0.4, -0.1, 0.25])
+    assert rosio.header_stamp(msg) == pytest.approx(12.5) and msg.header.frame_id == "world"
+    msg.point.y = float("nan")
+    with pytest.raises(MessageError, match="non-finite"):
+        rosio.point_msg_to_array(msg)
+
+
+def test_every_input_type_the_config_allows_has_a_decoder():
+    from joshua.config.validate import INPUT_MSG_TYPES
+    from joshua.ros.inference_node import _KINDS
+
+    assert set(INPUT_MSG_TYPES) == set(_KINDS)

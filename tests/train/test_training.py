@@ -69,6 +69,30 @@ def test_checkpoint_loads_into_identical_actions(first_run):
         np.testing.assert_allclose(model.forward(obs)["actions"], expected, atol=1e-5)
 
 
+def test_reach_policy_drives_the_sim_robot_over_ros(first_run, tmp_path):
+    """infer.py model=ppo_policy: the sim robot publishes its (moving) goal marker, the node feeds it
+    to the policy as Observation.extras["target_position"] and publishes the policy's commands."""
+    import os
+    import subprocess
+    import sys
+
+    pytest.importorskip("rclpy")
+    _, out = first_run
+    repo = Path(__file__).resolve().parents[2]
+    proc = subprocess.run(
+        [sys.executable, "infer.py", "model=ppo_policy", f"ai.model.checkpoint={out}", "run.duration_s=4",
+         "robot.sim.target_period_s=1", "robot.cameras=[]", f"hydra.run.dir={tmp_path}"],
+        cwd=repo, env=dict(os.environ, PYTHONUNBUFFERED="1"), capture_output=True, text=True, timeout=180,
+    )
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert summary["model_errors"] == 0 and summary["dropped_nonfinite"] == 0, summary
+    assert summary["actions"] >= 50 and summary["actions"] >= 0.9 * summary["cycles"], summary  # 25 Hz for 4 s
+    sim_log = (tmp_path / "sim_robot.log").read_text()
+    assert "goal marker on /target_position, moved every 1 s" in sim_log
+    assert "commands (0 ignored)" in sim_log and " 0 commands" not in sim_log
+
+
 def test_resume_continues_step_count_and_curve(first_run, tmp_path):
     result, out = first_run
     config = compose_system_config("train", TINY + [f"backend.total_timesteps={64 * 16 * 34}",

@@ -43,4 +43,4 @@ def get_task(name: str) -> TaskSpec:
     return TASKS[name]
 
 
-from joshua.envs.tasks import ant, pick_place, reach  # noqa: E402, F401
+from joshua.envs.tasks import ant, isaac_ant, pick_place, reach, trileg  # noqa: E402, F401

@@ -7,9 +7,8 @@ from __future__ import annotations
 from typing import Any
 
 import mujoco
-import numpy as np
 
-from joshua.envs.context import TaskContext
+from joshua.envs.context import TaskContext, floating_torque_context
 from joshua.envs.tasks import TaskSpec, register_task
 
 ANT_MJCF = "brax:envs/assets/ant.xml"
@@ -19,34 +18,12 @@ BRAX_MJX_SOLVER = {"solver": "newton", "iterations": 1, "ls_iterations": 4, "eul
 
 def build_ant_context(model: mujoco.MjModel, params: dict[str, Any], dt: float, episode_length: int) -> TaskContext:
     hinges = [j for j in range(model.njnt) if model.jnt_type[j] == mujoco.mjtJoint.mjJNT_HINGE]
-    root = next(j for j in range(model.njnt) if model.jnt_type[j] == mujoco.mjtJoint.mjJNT_FREE)
     init = model.qpos0.copy()
     nid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_NUMERIC, "init_qpos")
     if nid >= 0:  # Brax's sys.init_q comes from this custom numeric
         adr, size = model.numeric_adr[nid], model.numeric_size[nid]
         init = model.numeric_data[adr : adr + size].copy()
-    torso = int(model.jnt_bodyid[root])
-    return TaskContext(
-        name="ant",
-        mj_model=model,
-        dt=dt,
-        episode_length=episode_length,
-        joint_names=[mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_JOINT, j) for j in hinges],
-        joint_qpos=np.array([model.jnt_qposadr[j] for j in hinges]),
-        joint_qvel=np.array([model.jnt_dofadr[j] for j in hinges]),
-        init_qpos=init,
-        init_qvel=np.zeros(model.nv),
-        init_ctrl=np.zeros(model.nu),
-        action_mode="torque",
-        action_center=np.zeros(model.nu),
-        action_scale=np.ones(model.nu),
-        ctrl_lower=model.actuator_ctrlrange[:, 0].copy(),
-        ctrl_upper=model.actuator_ctrlrange[:, 1].copy(),
-        points={"root": ("body", torso)},
-        root_qpos=int(model.jnt_qposadr[root]),
-        root_qvel=int(model.jnt_dofadr[root]),
-        params=dict(params),
-    )
+    return floating_torque_context("ant", model, dt, episode_length, hinges, init, params)
 
 
 SPEC = register_task(

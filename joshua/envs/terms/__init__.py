@@ -23,11 +23,13 @@ KINDS = ("observations", "rewards", "terminations", "resets")
 REGISTRY: dict[str, dict[str, Callable[..., Any]]] = {kind: {} for kind in KINDS}
 # Terminations that end an episode by time (truncation: the value is bootstrapped, not zeroed).
 TRUNCATIONS: set[str] = set()
+# Rewards that, where non-zero, are the step's whole reward instead of adding to it (Isaac's death cost).
+REPLACES_SUM: set[str] = set()
 # Params the env core (not the term function) consumes: weight stays in TermConfig.weight.
 _FIXED_ARGS = {"observations": 3, "rewards": 2, "terminations": 2, "resets": 3}
 
 
-def register(kind: str, name: str | None = None, *, truncation: bool = False) -> Callable:
+def register(kind: str, name: str | None = None, *, truncation: bool = False, replaces_sum: bool = False) -> Callable:
     """Decorator: `@register("rewards")` makes the function available as a term of that kind."""
     if kind not in REGISTRY:
         raise ValueError(f"unknown term kind {kind!r}; kinds: {', '.join(KINDS)}")
@@ -39,6 +41,8 @@ def register(kind: str, name: str | None = None, *, truncation: bool = False) ->
         REGISTRY[kind][term] = fn
         if truncation:
             TRUNCATIONS.add(term)
+        if replaces_sum:
+            REPLACES_SUM.add(term)
         return fn
 
     return wrap
@@ -53,6 +57,7 @@ class BoundTerm:
     weight: float
     params: dict[str, Any]
     truncation: bool = False
+    replaces_sum: bool = False
 
     def __call__(self, *args: Any) -> Any:
         return self.fn(*args, **self.params)
@@ -86,9 +91,9 @@ def bind_terms(kind: str, terms: Iterable[Any], path: str) -> list[BoundTerm]:
                     f"{here} ({name}): unknown parameter {key!r}{closest(key, accepted)}; "
                     f"accepted: {', '.join(accepted) or 'none'}"
                 )
-        bound.append(BoundTerm(name, fn, float(weight), params, name in TRUNCATIONS))
+        bound.append(BoundTerm(name, fn, float(weight), params, name in TRUNCATIONS, name in REPLACES_SUM))
     return bound
 
 
 # Importing the term modules fills the registries.
-from joshua.envs.terms import observations, resets, rewards, terminations  # noqa: E402, F401
+from joshua.envs.terms import locomotion, observations, resets, rewards, terminations  # noqa: E402, F401

@@ -8,7 +8,7 @@ from typing import Any
 import jax
 import jax.numpy as jnp
 
-from joshua.train.ppo.networks import gaussian_entropy, gaussian_log_prob
+from joshua.train.ppo.networks import gaussian_entropy, gaussian_kl, gaussian_log_prob
 
 
 def normalize_advantages(adv: jax.Array, axis_name: str | None = None) -> jax.Array:
@@ -40,7 +40,8 @@ def ppo_loss(
     vf_coef: float,
     ent_coef: float,
 ) -> tuple[jax.Array, dict[str, jax.Array]]:
-    """`batch`: obs (normalised), action, logp, value, advantage (normalised), target."""
+    """`batch`: obs (normalised), action, logp, value, advantage (normalised), target; optionally
+    old_mean/old_log_std (the policy before this update) for the analytic KL stat."""
     mean, log_std, value = apply_fn(params, batch["obs"])
     logp = gaussian_log_prob(batch["action"], mean, log_std)
     log_ratio = logp - batch["logp"]
@@ -56,4 +57,7 @@ def ppo_loss(
         "loss/approx_kl": jnp.mean((ratio - 1.0) - log_ratio),
         "loss/clip_fraction": jnp.mean((jnp.abs(ratio - 1.0) > clip_coef).astype(jnp.float32)),
     }
+    if "old_mean" in batch:  # analytic KL to the pre-update policy (the adaptive learning rate reads it)
+        kl = gaussian_kl(batch["old_mean"], batch["old_log_std"], mean, log_std)
+        stats["loss/kl"] = jax.lax.stop_gradient(jnp.mean(kl))
     return loss, stats

@@ -60,6 +60,13 @@ def gaussian_log_prob(x: jax.Array, mean: jax.Array, log_std: jax.Array) -> jax.
     return jnp.sum(-0.5 * jnp.square(z) - log_std - 0.5 * math.log(2 * math.pi), axis=-1)
 
 
+def gaussian_kl(old_mean: jax.Array, old_log_std: jax.Array, mean: jax.Array, log_std: jax.Array) -> jax.Array:
+    """KL(old ‖ new) of diagonal Gaussians, summed over action dims (rsl_rl's adaptive-lr KL)."""
+    var_ratio = jnp.exp(2.0 * (old_log_std - log_std))
+    return jnp.sum(log_std - old_log_std + 0.5 * (var_ratio + jnp.square(old_mean - mean) * jnp.exp(-2.0 * log_std))
+                   - 0.5, axis=-1)
+
+
 def gaussian_entropy(log_std: jax.Array) -> jax.Array:
     return jnp.sum(log_std + 0.5 * LOG_2PI_E, axis=-1)
 
@@ -74,7 +81,9 @@ class Normalizer:
 
     @classmethod
     def create(cls, size: int) -> Normalizer:
-        return cls(jnp.zeros(size), jnp.ones(size), jnp.asarray(1e-4))
+        # a strongly typed count: a weak one turns strong after the first update, and the jitted
+        # update would compile a second time for the changed input type
+        return cls(jnp.zeros(size), jnp.ones(size), jnp.asarray(1e-4, jnp.float32))
 
     def update(self, batch: jax.Array, axis_name: str | None = None) -> Normalizer:
         x = batch.reshape(-1, batch.shape[-1])

@@ -26,6 +26,13 @@ from joshua.train.ppo.gae import compute_gae
 from joshua.train.ppo.loss import normalize_advantages, ppo_loss
 from joshua.train.ppo.networks import ActorCritic, Normalizer
 from joshua.train.ppo.rollout import collect, episode_metrics
+from joshua.train.ppo.schedule import (
+    SCHEDULES,
+    adaptive_learning_rate,
+    current_learning_rate,
+    injectable_adam,
+    with_learning_rate,
+)
 
 AXIS = "d"
 
@@ -57,6 +64,22 @@ class PPOSettings:
     init_log_std: float = 0.0
     shared_backbone: bool = False
     eval_envs: int = 0
+    lr_schedule: str = "constant"        # or "adaptive" (rsl_rl's KL-adaptive rate, joshua/train/ppo/schedule.py)
+    desired_kl: float = 0.01
+    min_learning_rate: float = 1e-5
+    max_learning_rate: float = 1e-2
+    norm_adv_batch: bool = False          # normalise advantages over the whole batch (rsl_rl), not per minibatch
+    adam_eps: float = 1e-5
+
+    def __post_init__(self) -> None:
+        if self.lr_schedule not in SCHEDULES:
+            raise ValueError(f"ai.training.ppo.lr_schedule {self.lr_schedule!r}: allowed {', '.join(SCHEDULES)}")
+        if self.lr_schedule == "adaptive" and self.anneal_lr:
+            raise ValueError("ai.training.ppo: anneal_lr and lr_schedule 'adaptive' exclude each other")
+
+    @property
+    def adaptive_lr(self) -> bool:
+        return self.lr_schedule == "adaptive"
 
     @property
     def batch_size(self) -> int:
@@ -82,11 +105,13 @@ class TrainState:
 
 
 def make_optimizer(cfg: PPOSettings) -> optax.GradientTransformation:
+    if cfg.adaptive_lr:  # the rate is state (set per minibatch inside the update)
+        return injectable_adam(cfg.learning_rate, cfg.adam_eps, cfg.max_grad_norm)
     steps_per_update = cfg.update_epochs * cfg.num_minibatches
     lr = (optax.linear_schedule(cfg.learning_rate, 0.0, cfg.num_updates * steps_per_update)
           if cfg.anneal_lr else cfg.learning_rate)
     chain = [optax.clip_by_global_norm(cfg.max_grad_norm)] if cfg.max_grad_norm > 0 else []
-    return optax.chain(*chain, optax.adam(lr, eps=1e-5))
+    return optax.chain(*chain, optax.adam(lr, eps=cfg.adam_eps))
 
 
 def init_train_state(env: MjxEnv, cfg: PPOSettings, seed: int) -> TrainState:
@@ -109,10 +134,12 @@ def make_mesh(devices: list | None = None) -> Mesh:
 
 
 def reset_envs(env: MjxEnv, key: jax.Array, num_envs: int, mesh: Mesh) -> EnvState:
-    """All envs reset from one key (so the split does not depend on the device count), sharded."""
-    keys = jax.random.split(key, num_envs)
+    """All envs reset from one key (so the split does not depend on the device count), sharded.
+    Each process places only its own devices' slices of the keys (multi-process meshes)."""
+    host = np.asarray(jax.random.split(key, num_envs))
     sharding = NamedSharding(mesh, P(AXIS))
-    return jax.jit(jax.vmap(env.reset), out_shardings=sharding)(jax.device_put(keys, sharding))
+    keys = jax.make_array_from_callback(host.shape, sharding, lambda index: host[index])
+    return jax.jit(jax.vmap(env.reset), out_shardings=sharding)(keys)
 
 
 def replicate(tree: Any, mesh: Mesh) -> Any:
@@ -141,11 +168,15 @@ def make_update(env: MjxEnv, cfg: PPOSettings, mesh: Mesh):
 
     def sgd_step(carry: tuple, batch: dict[str, jax.Array]) -> tuple[tuple, dict[str, jax.Array]]:
         params, opt_state, stop = carry
-        if cfg.norm_adv:
+        if cfg.norm_adv and not cfg.norm_adv_batch:
             batch = {**batch, "advantage": normalize_advantages(batch["advantage"], AXIS)}
         grad_fn = jax.grad(ppo_loss, has_aux=True)
         grads, stats = grad_fn(params, apply_fn, batch, cfg.clip_coef, cfg.clip_vloss, cfg.vf_coef, cfg.ent_coef)
         grads, stats = jax.lax.pmean((grads, stats), AXIS)
+        if cfg.adaptive_lr:  # rsl_rl: this minibatch's KL sets the rate of its own step
+            lr = adaptive_learning_rate(current_learning_rate(opt_state), stats["loss/kl"], cfg.desired_kl,
+                                        cfg.min_learning_rate, cfg.max_learning_rate)
+            opt_state = with_learning_rate(opt_state, lr)
         updates, new_opt_state = optimizer.update(grads, opt_state, params)
         new_params = optax.apply_updates(params, updates)
         if cfg.target_kl > 0:  # CleanRL's early stop, as a mask inside the scan
@@ -181,6 +212,11 @@ def make_update(env: MjxEnv, cfg: PPOSettings, mesh: Mesh):
             "advantage": flat(advantages),
             "target": flat(targets),
         }
+        if cfg.norm_adv and cfg.norm_adv_batch:
+            data["advantage"] = normalize_advantages(data["advantage"], AXIS)
+        if cfg.adaptive_lr:  # the rollout policy, for KL(old ‖ new) per minibatch
+            old_mean, old_log_std, _ = apply_fn(ts.params, ts.normalizer(flat(traj["obs"])))
+            data["old_mean"], data["old_log_std"] = old_mean, old_log_std
         # Different shuffles per device (their data differ anyway); one stream per update.
         perm_key = jax.random.fold_in(perm_key, jax.lax.axis_index(AXIS))
         carry = (ts.params, ts.opt_state, jnp.zeros((), bool))
@@ -190,6 +226,8 @@ def make_update(env: MjxEnv, cfg: PPOSettings, mesh: Mesh):
         metrics = episode_metrics(traj, AXIS)
         metrics.update(jax.tree.map(jnp.mean, stats))
         metrics["policy/std"] = jnp.mean(jnp.exp(params["params"]["log_std"]))
+        if cfg.adaptive_lr:
+            metrics["learning_rate"] = current_learning_rate(opt_state)
         new_ts = TrainState(
             params=params, opt_state=opt_state, normalizer=normalizer, key=key,
             env_steps=ts.env_steps + cfg.batch_size, update=ts.update + 1,
@@ -199,4 +237,7 @@ def make_update(env: MjxEnv, cfg: PPOSettings, mesh: Mesh):
     sharded = jax.shard_map(
         update, mesh=mesh, in_specs=(P(), P(AXIS)), out_specs=(P(), P(AXIS), P()), check_vma=False
     )
-    return jax.jit(sharded, donate_argnums=(0, 1))
+    # Outputs pinned to the input shardings: left to XLA, zero-size env leaves (e.g. contact arrays
+    # of a contact-free model) come back replicated and the second call compiles the update again.
+    replicated, split = NamedSharding(mesh, P()), NamedSharding(mesh, P(AXIS))
+    return jax.jit(sharded, donate_argnums=(0, 1), out_shardings=(replicated, split, replicated))

@@ -1,0 +1,29 @@
+#!/usr/bin/env bash
+# Build the wheel folders the GPU benches carry to the device machine (its image has Python 3.12,
+# torch and jax with CUDA, but not mujoco / brax / hydra / lerobot): `.whl_mjx/` for the MJX and
+# PPO benches, `.whl_vla/` for SmolVLA and LeRobot fine-tuning. Both are git-ignored; run this
+# once per checkout (pip's cache makes it quick). The device call installs them with
+#   pip install --no-index --no-deps --target /tmp/site .whl_mjx/*.whl
+set -euo pipefail
+cd "$(dirname "$0")/.."
+PY=${PYTHON:-.venv/bin/python}
+download() {  # folder, then requirements: binary wheels for CPython 3.12 x86_64 only, no deps
+  local dir=$1; shift
+  mkdir -p "$dir"
+  "$PY" -m pip download -q --no-deps --only-binary=:all: --python-version 3.12 \
+    --platform manylinux_2_28_x86_64 --platform manylinux2014_x86_64 --platform manylinux_2_17_x86_64 \
+    --platform manylinux1_x86_64 --platform manylinux_2_5_x86_64 --platform manylinux_2_27_x86_64 \
+    -d "$dir" "$@"
+}
+download .whl_mjx mujoco==4.0.1 mujoco-core==4.0.1 mujoco-studio==4.0.1 mujoco-studio-wasm==4.0.1 \
+  glfw==2.11.0 pyopengl==3.1.10 websockets==17.4 mujoco-mjx==3.17.0 trimesh==5.2.4 brax==0.14.2 \
+  jaxopt==0.8.5 ml-collections==1.1.0 tensorboardx==2.6.5 hydra-core==1.3.8 omegaconf==2.3.1 \
+  protobuf==7.37.0
+# antlr4-python3-runtime 4.9.3 (what omegaconf pins) is an sdist only: build its wheel here.
+[ -e .whl_mjx/antlr4_python3_runtime-4.9.3-py3-none-any.whl ] ||
+  "$PY" -m pip wheel -q --no-deps -w .whl_mjx antlr4-python3-runtime==4.9.3
+download .whl_vla lerobot==0.6.1 draccus==0.11.6 mergedeep==1.3.4 toml==0.10.2 typing-inspect==0.9.0 \
+  gymnasium==1.4.0 farama-notifications==0.0.6 num2words==0.5.14 transformers==5.5.4 tokenizers==0.22.2 \
+  protobuf==7.37.0
+download .whl_ft av==15.1.0 datasets==4.8.5 dill==0.4.1 jsonlines==4.0.0 multiprocess==0.70.19 termcolor==3.3.0
+du -sh .whl_mjx .whl_vla .whl_ft
