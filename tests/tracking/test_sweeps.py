@@ -166,12 +166,16 @@ def test_tracking_none_leaves_no_store_behind(tmp_path):
 @pytest.mark.slow
 def test_ctrl_c_marks_the_run_killed(tmp_path):
     uri = f"sqlite:///{tmp_path / 'mlflow.db'}"
-    process = subprocess.Popen(
-        [sys.executable, str(REPO_ROOT / "train.py"), *TINY, "backend.total_timesteps=100000000",
-         f"tracking.uri={uri}", "tracking.experiment=kill_test"],
-        cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
-        env={**os.environ, "PYTHONPATH": str(REPO_ROOT)},
-    )
+    log_path = tmp_path / "train.log"
+    # The output goes to a file, not a pipe nobody reads: a line per update would fill a pipe's
+    # 64 KiB and block the run mid-write, Ctrl-C or not.
+    with open(log_path, "w") as log_file:
+        process = subprocess.Popen(
+            [sys.executable, str(REPO_ROOT / "train.py"), *TINY, "backend.total_timesteps=100000000",
+             f"tracking.uri={uri}", "tracking.experiment=kill_test"],
+            cwd=tmp_path, stdout=log_file, stderr=subprocess.STDOUT, text=True,
+            env={**os.environ, "PYTHONPATH": str(REPO_ROOT)},
+        )
     client = MlflowClient(tracking_uri=uri)
     deadline = time.monotonic() + 600
     while time.monotonic() < deadline:  # wait until the run is training (metrics arriving)
@@ -179,10 +183,14 @@ def test_ctrl_c_marks_the_run_killed(tmp_path):
         runs = client.search_runs([experiment.experiment_id]) if experiment else []
         if runs and client.get_metric_history(runs[0].info.run_id, "sps"):
             break
-        assert process.poll() is None, process.stdout.read()[-3000:]
+        assert process.poll() is None, log_path.read_text()[-3000:]
         time.sleep(2)
     process.send_signal(signal.SIGINT)
-    process.wait(timeout=60)
+    try:
+        process.wait(timeout=60)
+    except subprocess.TimeoutExpired:
+        process.kill()
+        raise AssertionError("no exit within 60 s of SIGINT:\n" + log_path.read_text()[-3000:]) from None
     (run,) = client.search_runs([client.get_experiment_by_name("kill_test").experiment_id])
     assert run.info.status == "KILLED"
 

@@ -305,6 +305,28 @@ def test_act_trains_from_scratch_on_the_same_dataset(dataset, tmp_path):
 
 
 @pytest.mark.slow
+def test_diffusion_trains_from_scratch_on_the_same_dataset(dataset, tmp_path):
+    """policy=diffusion (LeRobot's Diffusion Policy, shrunk; a 2-frame observation history through
+    LeRobot's delta timestamps; no pretrained ResNet weights to download)."""
+    overrides = [
+        "backend=lerobot", "policy=diffusion", f"dataset.root={dataset}", f"ai.training.output_dir={tmp_path / 'dp'}",
+        *(f"ai.training.lerobot.{k}={v}" for k, v in {
+            "steps": 8, "batch_size": 8, "num_workers": 0, "log_interval": 4, "save_interval": 8,
+            "device": "cpu"}.items()),
+        *(f"+policy.overrides.{k}={v}" for k, v in {
+            "horizon": 8, "n_action_steps": 4, "n_obs_steps": 2, "down_dims": "[16,32]", "crop_shape": "[28,28]",
+            "diffusion_step_embed_dim": 16, "num_train_timesteps": 20, "num_inference_steps": 4,
+            "spatial_softmax_num_keypoints": 8, "pretrained_backbone_weights": '"null"', "use_group_norm": "true",
+        }.items()),
+    ]
+    result = run_quick(overrides)
+    losses = [h["loss"] for h in result.history]
+    assert len(losses) == 2 and all(np.isfinite(losses)), losses
+    saved = json.loads((Path(result.checkpoint) / "config.json").read_text())
+    assert saved["type"] == "diffusion" and saved["n_obs_steps"] == 2 and saved["horizon"] == 8
+
+
+@pytest.mark.slow
 def test_train_py_sweep_is_one_parent_run_with_a_nested_run_per_job(dataset, checkpoint, tmp_path):
     """`python train.py -m ... learning_rate=a,b`: the same Hydra + MLflow sweep machinery as PPO."""
     uri = f"sqlite:///{tmp_path / 'mlflow.db'}"

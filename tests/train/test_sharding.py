@@ -153,15 +153,23 @@ def _free_port() -> int:
 def test_two_processes_match_one_process(single_process, tmp_path):
     """2 processes × 2 host devices on loopback (one 4-device mesh) = 1 process × 4 devices."""
     port = str(_free_port())
-    procs = [subprocess.Popen([sys.executable, "-c", SCRIPT, "multi", port, str(pid)], stdout=subprocess.PIPE,
-                              stderr=subprocess.PIPE, text=True, env=_env(2), cwd=str(tmp_path))
-             for pid in (0, 1)]
+    # Files, not pipes: while we wait on one process, the other must never block on a full pipe
+    # (it would stall the collective both are in).
+    logs = [(tmp_path / f"p{pid}.out", tmp_path / f"p{pid}.err") for pid in (0, 1)]
+    files = [(open(o, "w"), open(e, "w")) for o, e in logs]  # noqa: SIM115 - closed below
+    procs = [subprocess.Popen([sys.executable, "-c", SCRIPT, "multi", port, str(pid)], stdout=out, stderr=err,
+                              text=True, env=_env(2), cwd=str(tmp_path))
+             for pid, (out, err) in zip((0, 1), files, strict=True)]
     try:
-        outs = [p.communicate(timeout=500) for p in procs]
-        runs = [_result((p.returncode, *out))["4"] for p, out in zip(procs, outs, strict=True)]
+        for p in procs:
+            p.wait(timeout=500)
     finally:
         for p in procs:
             p.kill()  # only if one hung: the other then waits for its peer forever
+        for out, err in files:
+            out.close()
+            err.close()
+    runs = [_result((p.returncode, o.read_text(), e.read_text()))["4"] for p, (o, e) in zip(procs, logs, strict=True)]
     ref = single_process["4"]
     for pid, run in enumerate(runs):
         assert (run["process"], run["processes"]) == (pid, 2)
