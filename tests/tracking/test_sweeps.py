@@ -175,6 +175,9 @@ def test_ctrl_c_marks_the_run_killed(tmp_path):
              f"tracking.uri={uri}", "tracking.experiment=kill_test"],
             cwd=tmp_path, stdout=log_file, stderr=subprocess.STDOUT, text=True,
             env={**os.environ, "PYTHONPATH": str(REPO_ROOT)},
+            # a suite started in the background (`./test.sh &`) inherits SIGINT ignored, and Python
+            # then installs no KeyboardInterrupt handler: give the child the default back
+            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
         )
     client = MlflowClient(tracking_uri=uri)
     deadline = time.monotonic() + 600
