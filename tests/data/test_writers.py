@@ -95,7 +95,10 @@ def test_discard_and_crash_leftovers(tmp_path, fmt):
     writer.discard_episode()  # the re-recorded episode gets the same index
     assert writer.begin_episode() == 1
     writer.add_frame(frame(1, 0, spec))
-    # simulate a crash: the staged episode stays, plus an orphan data file with no marker
+    # simulate a crash: the staged episode stays, plus an orphan data file with no marker. A dead
+    # process writes nothing more: let this one's in-flight image writes land first, or one lands
+    # inside the staging folder while the reopened writer removes it.
+    writer._pool.shutdown(wait=True)
     (root / "data" / f"episode_000009.{writer.extension}").write_bytes(b"half")
     reopened = make_writer(root, spec, store_config(fmt))
     assert reopened.open() == 1
