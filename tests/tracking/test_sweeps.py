@@ -163,6 +163,12 @@ def test_tracking_none_leaves_no_store_behind(tmp_path):
     assert not list(tmp_path.rglob("mlflow.db")) and not list(tmp_path.rglob("mlartifacts"))
 
 
+RUN_WITH_CTRL_C = (
+    "import runpy, signal, sys; signal.signal(signal.SIGINT, signal.default_int_handler); "
+    "sys.argv = sys.argv[1:]; runpy.run_path(sys.argv[0], run_name='__main__')"
+)
+
+
 @pytest.mark.slow
 def test_ctrl_c_marks_the_run_killed(tmp_path):
     uri = f"sqlite:///{tmp_path / 'mlflow.db'}"
@@ -171,13 +177,13 @@ def test_ctrl_c_marks_the_run_killed(tmp_path):
     # 64 KiB and block the run mid-write, Ctrl-C or not.
     with open(log_path, "w") as log_file:
         process = subprocess.Popen(
-            [sys.executable, str(REPO_ROOT / "train.py"), *TINY, "backend.total_timesteps=100000000",
-             f"tracking.uri={uri}", "tracking.experiment=kill_test"],
+            # A suite started in the background (`./test.sh &`) hands its children SIGINT ignored,
+            # and Python then installs no KeyboardInterrupt handler: the child puts it back itself
+            # (a preexec_fn would force a fork of this multithreaded, JAX-holding process).
+            [sys.executable, "-c", RUN_WITH_CTRL_C, str(REPO_ROOT / "train.py"), *TINY,
+             "backend.total_timesteps=100000000", f"tracking.uri={uri}", "tracking.experiment=kill_test"],
             cwd=tmp_path, stdout=log_file, stderr=subprocess.STDOUT, text=True,
             env={**os.environ, "PYTHONPATH": str(REPO_ROOT)},
-            # a suite started in the background (`./test.sh &`) inherits SIGINT ignored, and Python
-            # then installs no KeyboardInterrupt handler: give the child the default back
-            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
         )
     client = MlflowClient(tracking_uri=uri)
     deadline = time.monotonic() + 600
