@@ -43,15 +43,10 @@ import contextlib
 import gc
 import itertools
 import logging
-import os
 import signal
-import subprocess
-import sys
-import tempfile
 import threading
 import time
 from dataclasses import dataclass
-from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -64,6 +59,7 @@ from joshua.proto import joshua_pb2
 from joshua.ros import io as rosio
 from joshua.ros import qos as rosqos
 from joshua.ros.executors import make_executor, spin_until
+from joshua.ros.sim_process import SimProcess
 from joshua.ros.sync import LatestCache, check_fresh, stale_ages_ms
 
 log = logging.getLogger("joshua.ros.inference")
@@ -614,55 +610,6 @@ class InferenceNode(_Node):
 # ---------------------------------------------------------------------------------------------
 
 
-class _SimProcess:
-    """The simulated robot in its own process (its physics/rendering never steals this one's GIL)."""
-
-    def __init__(self, config: joshua_pb2.SystemConfig):
-        from joshua.config import save_pbtxt
-
-        out = (
-            Path(config.run.output_dir)
-            if config.run.output_dir
-            else Path(tempfile.mkdtemp(prefix="joshua_sim_"))
-        )
-        out.mkdir(parents=True, exist_ok=True)
-        path = out / "sim_robot_config.pbtxt"
-        save_pbtxt(config, path)
-        command = [
-            sys.executable,
-            "-m",
-            "joshua.ros.sim_robot",
-            "--config",
-            str(path),
-            "--parent-pid",
-            str(os.getpid()),
-        ]
-        if config.run.output_dir:
-            command += ["--video", str(out / "sim_front.mp4")]
-        self.log_path = out / "sim_robot.log"
-        self._log = open(self.log_path, "w")  # noqa: SIM115 - closed in stop()
-        log.info("starting the simulated robot (python -m joshua.ros.sim_robot; log: %s)", self.log_path)
-        # Its own session: Ctrl-C reaches this process only, which stops the node first and then the
-        # sim (SIGTERM); the sim also exits by itself if this process dies (--parent-pid).
-        self.proc = subprocess.Popen(
-            command, stdout=self._log, stderr=subprocess.STDOUT, start_new_session=True
-        )
-
-    def alive(self) -> bool:
-        return self.proc.poll() is None
-
-    def stop(self, timeout_s: float = 3.0) -> None:
-        if self.proc.poll() is None:
-            self.proc.send_signal(signal.SIGTERM)
-            try:
-                self.proc.wait(timeout_s)
-            except subprocess.TimeoutExpired:
-                log.warning("sim robot did not stop in %.0f s; killing it", timeout_s)
-                self.proc.kill()
-                self.proc.wait(2)
-        self._log.close()
-
-
 def _install_signal_handlers(stop: threading.Event, received: dict) -> dict:
     if threading.current_thread() is not threading.main_thread():
         return {}
@@ -681,7 +628,7 @@ def _install_signal_handlers(stop: threading.Event, received: dict) -> dict:
 
 
 def _wait_for_inputs(
-    node: InferenceNode, stop: threading.Event, timeout_s: float, sim: _SimProcess | None
+    node: InferenceNode, stop: threading.Event, timeout_s: float, sim: SimProcess | None
 ) -> bool:
     deadline = time.monotonic() + timeout_s
 
@@ -726,7 +673,7 @@ def run_node(
     stats = CycleStats()
     try:
         if config.run.with_sim:
-            sim = _SimProcess(config)
+            sim = SimProcess(config)
         node = InferenceNode(
             config,
             model=model,
@@ -793,7 +740,7 @@ def run_node(
     return stats
 
 
-def _report_sim(sim: _SimProcess) -> None:
+def _report_sim(sim: SimProcess) -> None:
     """Repeat the sim robot's closing lines (commands taken, frames, video) in this log."""
     try:
         lines = sim.log_path.read_text().splitlines()

@@ -18,7 +18,6 @@ thread missed, is a dropped frame, counted with its reason.
 
 from __future__ import annotations
 
-import contextlib
 import json
 import logging
 import signal
@@ -30,6 +29,7 @@ import numpy as np
 from joshua.data.episodes import Frame
 from joshua.data.recorder import Command, ProgressLine, RecordingSession, SessionStats, State
 from joshua.proto import joshua_pb2
+from joshua.ros.sim_process import SimProcess
 
 log = logging.getLogger(__name__)
 
@@ -227,7 +227,7 @@ def run_node(config: joshua_pb2.SystemConfig, session: RecordingSession) -> Sess
     teleop = make_teleop(config)
     if teleop is not None:
         executor.add_node(teleop.node)
-    sim = _start_sim(config, executor)
+    sim = SimProcess(config, video=False) if config.run.with_sim else None
     spinner = threading.Thread(target=executor.spin, name="joshua-ros", daemon=True)
     spinner.start()
 
@@ -269,7 +269,7 @@ def run_node(config: joshua_pb2.SystemConfig, session: RecordingSession) -> Sess
         executor.shutdown(timeout_sec=2)
         spinner.join(2)
         if sim is not None:
-            sim.close()
+            sim.stop()
         if teleop is not None:
             teleop.node.destroy_node()
         recorder.destroy()
@@ -294,54 +294,3 @@ def _control_key(session: RecordingSession, key: str) -> bool:
     return True
 
 
-def _die_with_parent() -> None:
-    """In the child: receive SIGKILL when the recorder dies, even by SIGKILL (Linux prctl)."""
-    import ctypes
-
-    PR_SET_PDEATHSIG = 1
-    with contextlib.suppress(OSError, AttributeError):
-        ctypes.CDLL("libc.so.6", use_errno=True).prctl(PR_SET_PDEATHSIG, signal.SIGKILL)
-
-
-class _SimProcess:
-    """run.with_sim: the simulated arm (`python -m joshua.ros.sim_robot`) in a process of its own.
-
-    Its own process, not our executor: physics and rendering would otherwise compete with the
-    recorder for one interpreter's GIL and cost frames. It is tied to the recorder's life (it gets
-    SIGKILL when the recorder dies, however it dies), so a killed recorder leaves nothing behind.
-    """
-
-    def __init__(self, config: joshua_pb2.SystemConfig):
-        import subprocess
-        import sys
-        import tempfile
-        from pathlib import Path
-
-        from joshua.config import save_pbtxt
-
-        out = Path(config.run.output_dir or tempfile.mkdtemp(prefix="joshua_sim_"))
-        path = save_pbtxt(config, out / "sim_robot_config.pbtxt")
-        self.log_path = out / "sim_robot.log"
-        self._log = open(self.log_path, "w")  # noqa: SIM115 - closed in close()
-        command = [sys.executable, "-m", "joshua.ros.sim_robot", "--config", str(path)]
-        log.info("starting the simulated robot (log: %s)", self.log_path)
-        self.proc = subprocess.Popen(command, stdout=self._log, stderr=subprocess.STDOUT, preexec_fn=_die_with_parent)
-
-    def close(self, timeout_s: float = 5.0) -> None:
-        import subprocess
-
-        if self.proc.poll() is None:
-            self.proc.send_signal(signal.SIGINT)
-            try:
-                self.proc.wait(timeout_s)
-            except subprocess.TimeoutExpired:
-                log.warning("the simulated robot did not stop in %.0f s; killing it", timeout_s)
-                self.proc.kill()
-                self.proc.wait(timeout_s)
-        self._log.close()
-
-
-def _start_sim(config: joshua_pb2.SystemConfig, executor) -> _SimProcess | None:
-    if not config.run.with_sim:
-        return None
-    return _SimProcess(config)
