@@ -242,8 +242,11 @@ def run_brax(num_timesteps: int, num_evals: int, budget_s: float, num_envs: int,
     except _Budget:
         stopped = True
     sps = [h["training/sps"] for h in history if "training/sps" in h]
+    steady = sps[1:] or sps  # Brax's first epoch includes its compile, as our first window does
     return {"history": history, "stopped_by_budget": stopped,
-            "train_sps_median": statistics.median(sps) if sps else float("nan"),
+            "train_sps_windows": sps,
+            "train_sps_median": statistics.median(steady) if steady else float("nan"),
+            "train_sps_max": max(steady) if steady else float("nan"),
             "env_steps": history[-1]["env_steps"] if history else 0}
 
 
@@ -337,6 +340,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--runs", default="/tmp/bench_ppo_runs", help="run dirs (checkpoints) go here, not in --out")
     parser.add_argument("--smoke", action="store_true", help="tiny sizes (CPU check of the code path)")
     parser.add_argument("--ant-budget", type=float, default=170.0, help="seconds for each PPO ant run")
+    parser.add_argument("--brax-budget", type=float, default=0.0,
+                        help="seconds for Brax's ant run (0 = ant-budget); its evals are slower than ours")
     parser.add_argument("--ant-steps", type=int, default=50_000_000)
     parser.add_argument("--task-budget", type=float, default=70.0, help="seconds for reach / pick_place")
     parser.add_argument("--pick-budget", type=float, default=0.0, help="seconds for pick_place (0 = task-budget)")
@@ -410,7 +415,7 @@ def main(argv: list[str] | None = None) -> int:
         steps = int(results.get("ours_ant", {}).get("env_steps", 0) or args.ant_steps)
         try:
             results["brax_ant"] = run_brax(
-                steps, 3 if smoke else args.evals, args.ant_budget, n_envs, brax_batch, minibatches,
+                steps, 3 if smoke else args.evals, args.brax_budget or args.ant_budget, n_envs, brax_batch, minibatches,
                 5, 8 if smoke else 128, on_progress=lambda part: (results.__setitem__("brax_ant", part), dump()),
             )
         except Exception as err:  # noqa: BLE001
@@ -453,6 +458,8 @@ def summarize(r: dict[str, Any]) -> dict[str, Any]:
              ours_train_sps=o_sps, brax_train_sps=b_sps)
     if o_sps and b_sps:
         s["speed_ratio_ours_over_brax"] = o_sps / b_sps
+    if o_sps and brax.get("train_sps_max"):  # against Brax's fastest steady window: robust to a slow one
+        s["speed_ratio_ours_over_brax_best"] = o_sps / brax["train_sps_max"]
     if o_sps and ceil:
         s["ours_fraction_of_ceiling"] = o_sps / ceil
     oe = [h for h in ours.get("history", []) if "eval/episode_return" in h]

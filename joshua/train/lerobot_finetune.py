@@ -262,7 +262,7 @@ def train_lerobot(config: joshua_pb2.SystemConfig, tracker) -> TrainResult:
                                 status="loading")
         while step < settings.steps:
             t_data = time.perf_counter()
-            batch = preprocessor(to_float_images(next(batches), camera_keys))
+            batch = preprocessor(to_float_images(next(batches), camera_keys, device))
             data_s += time.perf_counter() - t_data
             with autocast():
                 loss, _ = policy.forward(batch)
@@ -311,7 +311,7 @@ def train_lerobot(config: joshua_pb2.SystemConfig, tracker) -> TrainResult:
 
             if val_loader is not None and (step % settings.eval_interval == 0 or last):
                 scores = evaluate(policy, preprocessor, postprocessor, val_loader, camera_keys,
-                                  settings.eval_batches, autocast)
+                                  settings.eval_batches, autocast, device)
                 tracker.log_metrics(scores, step=step)
                 if not history or history[-1]["step"] != step:
                     history.append({"step": float(step)})

@@ -8,13 +8,18 @@ from __future__ import annotations
 from typing import Any
 
 
-def to_float_images(batch: dict[str, Any], camera_keys: list[str]) -> dict[str, Any]:
-    """The dataset returns uint8 frames (LeRobot's return_uint8); policies take float in [0, 1]."""
+def to_float_images(batch: dict[str, Any], camera_keys: list[str], device: str = "cpu") -> dict[str, Any]:
+    """The dataset returns uint8 frames (LeRobot's return_uint8); policies take float in [0, 1].
+
+    The frames go to `device` first (non-blocking from the loader's pinned memory) and are converted
+    there: converting on the host would copy 4x the bytes from pageable memory, a copy that waits
+    for the GPU to finish the previous step, so the host could no longer prepare a batch ahead."""
     import torch
 
     for key in camera_keys:
         if key in batch and batch[key].dtype == torch.uint8:
-            batch[key] = batch[key].to(torch.float32) / 255.0
+            frames = batch[key].to(device, non_blocking=True)
+            batch[key] = frames.to(torch.float32) / 255.0
     return batch
 
 
@@ -25,7 +30,7 @@ def action_offset(policy_config) -> int:
 
 
 def evaluate(policy, preprocessor, postprocessor, loader, camera_keys: list[str], max_batches: int,
-             autocast) -> dict[str, float]:
+             autocast, device: str = "cpu") -> dict[str, float]:
     """Mean validation loss and action MSE over `loader` (at most `max_batches`; 0 = all)."""
     import torch
 
@@ -36,7 +41,7 @@ def evaluate(policy, preprocessor, postprocessor, loader, camera_keys: list[str]
         for raw in loader:
             if max_batches and batches >= max_batches:
                 break
-            raw = to_float_images(raw, camera_keys)
+            raw = to_float_images(raw, camera_keys, device)
             target = raw["action"].to(torch.float32)
             target = target if target.ndim == 3 else target[:, None]
             pad = raw.get("action_is_pad")
