@@ -57,6 +57,9 @@ DEPTH = 1000  # reliable history of the action and trace topics, both ends
 def _env() -> None:
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     os.environ.setdefault("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp")
+    from joshua.ros import transport
+
+    transport.configure()  # driver, echo and node alike: the transport the product runs on
     if "ROS_DOMAIN_ID" not in os.environ:
         os.environ["ROS_DOMAIN_ID"] = str(100 + os.getpid() % 100)
 
@@ -459,6 +462,7 @@ def main(argv: list[str] | None = None) -> int:
         "warmup_s": args.warmup,
         "segments": args.segments,
         "rmw": os.environ.get("RMW_IMPLEMENTATION"),
+        "fastdds_profile": os.environ.get("FASTRTPS_DEFAULT_PROFILES_FILE") or os.environ.get("FASTDDS_DEFAULT_PROFILES_FILE"),
         "ros_domain_id": os.environ.get("ROS_DOMAIN_ID"),
     }
     driver = Driver()

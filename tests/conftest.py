@@ -19,6 +19,8 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 os.environ.setdefault("ROS_DOMAIN_ID", str(random.Random(os.getpid()).randint(1, 100)))
 os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
 os.environ.setdefault("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp")
+# the transport the product's processes use (tests also create their own participants, first)
+os.environ.setdefault("FASTRTPS_DEFAULT_PROFILES_FILE", str(REPO_ROOT / "joshua/ros/fastdds_profile.xml"))
 
 
 @pytest.fixture

@@ -58,6 +58,7 @@ from joshua.models.registry import build_model, model_type_name
 from joshua.proto import joshua_pb2
 from joshua.ros import io as rosio
 from joshua.ros import qos as rosqos
+from joshua.ros import transport
 from joshua.ros.executors import make_executor, spin_until
 from joshua.ros.sim_process import SimProcess
 from joshua.ros.sync import LatestCache, check_fresh, stale_ages_ms
@@ -666,6 +667,7 @@ def run_node(
     stop = threading.Event()
     received: dict = {}
     previous = _install_signal_handlers(stop, received)
+    transport.configure()  # before the first participant (and inherited by the sim subprocess)
     context = rclpy.Context()
     rclpy.init(context=context)
     sim = node = executor = spinner = None

@@ -29,6 +29,7 @@ import numpy as np
 from joshua.data.episodes import Frame
 from joshua.data.recorder import Command, ProgressLine, RecordingSession, SessionStats, State
 from joshua.proto import joshua_pb2
+from joshua.ros import transport
 from joshua.ros.sim_process import SimProcess
 
 log = logging.getLogger(__name__)
@@ -217,6 +218,7 @@ def run_node(config: joshua_pb2.SystemConfig, session: RecordingSession) -> Sess
 
     started_rclpy = not rclpy.ok()
     if started_rclpy:
+        transport.configure()
         rclpy.init()
     recorder = RecorderNode(config, session)
     # One thread is enough (every callback only stores a message or applies a command; sampling runs

@@ -45,6 +45,7 @@ import numpy as np
 from joshua.proto import joshua_pb2
 from joshua.ros import io as rosio
 from joshua.ros import qos as rosqos
+from joshua.ros import transport
 
 log = logging.getLogger("joshua.ros.sim_robot")
 REPO_ROOT = Path(__file__).resolve().parents[2]
@@ -573,6 +574,7 @@ def main(argv: list[str] | None = None) -> int:
     stop = threading.Event()
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: stop.set())
+    transport.configure()
     context = rclpy.Context()
     rclpy.init(context=context)
     node = SimRobotNode(

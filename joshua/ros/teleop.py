@@ -23,6 +23,7 @@ from collections.abc import Callable
 import numpy as np
 
 from joshua.proto import joshua_pb2
+from joshua.ros import transport
 
 log = logging.getLogger(__name__)
 
@@ -187,6 +188,7 @@ def main(argv: list[str] | None = None) -> int:
         from joshua.config.compose import compose_system_config
 
         config = compose_system_config("record")
+    transport.configure()
     rclpy.init()
     teleop = ScriptedTeleop(config, args.rate) if args.kind == "scripted" else KeyboardTeleop(config, args.rate)
     if args.kind == "keyboard":
