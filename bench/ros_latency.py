@@ -54,14 +54,15 @@ IMAGE_SIZE = 224
 DEPTH = 1000  # reliable history of the action and trace topics, both ends
 
 
-def _env() -> None:
+def _env() -> str | None:
+    """ROS settings for this process and its children; returns the Fast DDS profile in use."""
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     os.environ.setdefault("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp")
-    from joshua.ros import transport
-
-    transport.configure()  # driver, echo and node alike: the transport the product runs on
     if "ROS_DOMAIN_ID" not in os.environ:
         os.environ["ROS_DOMAIN_ID"] = str(100 + os.getpid() % 100)
+    from joshua.ros import transport
+
+    return transport.configure()  # driver, echo and node alike: the transport the product runs on
 
 
 # ---------------------------------------------------------------------------------------------
@@ -444,7 +445,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--payload", default="joints", help=argparse.SUPPRESS)
     parser.add_argument("--stats-out", help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
-    _env()
+    profile = _env()
     if args.serve == "echo":
         return serve_echo(args.payload, args.trigger_depth)
     if args.serve == "node":
@@ -462,7 +463,7 @@ def main(argv: list[str] | None = None) -> int:
         "warmup_s": args.warmup,
         "segments": args.segments,
         "rmw": os.environ.get("RMW_IMPLEMENTATION"),
-        "fastdds_profile": os.environ.get("FASTRTPS_DEFAULT_PROFILES_FILE") or os.environ.get("FASTDDS_DEFAULT_PROFILES_FILE"),
+        "fastdds_profile": profile,
         "ros_domain_id": os.environ.get("ROS_DOMAIN_ID"),
     }
     driver = Driver()

@@ -9,6 +9,8 @@ from pathlib import Path
 
 import pytest
 
+from joshua.ros import transport
+
 REPO_ROOT = Path(__file__).resolve().parents[1]
 
 # Nothing may reach a model hub at test time; ROS traffic stays on this machine in its own domain.
@@ -20,7 +22,7 @@ os.environ.setdefault("ROS_DOMAIN_ID", str(random.Random(os.getpid()).randint(1,
 os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
 os.environ.setdefault("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp")
 # the transport the product's processes use (tests also create their own participants, first)
-os.environ.setdefault("FASTRTPS_DEFAULT_PROFILES_FILE", str(REPO_ROOT / "joshua/ros/fastdds_profile.xml"))
+transport.configure()
 
 
 @pytest.fixture
