@@ -39,8 +39,9 @@ log = logging.getLogger("bench.ppo")
 
 # The shared hyperparameters: Brax's published ant settings (brax README / training notebook:
 # discount 0.97, reward scaling 10, lr 3e-4, entropy 1e-2, unroll 5, 32 minibatches, 4 epochs,
-# observation normalisation), at 2048 envs with 256-256 policy and value networks. Per update
-# both collect 2048 × 80 = 163,840 env steps and take 4 × 32 Adam steps on minibatches of 5,120.
+# observation normalisation, swish activations: Brax's default), at 2048 envs with 256-256 policy and
+# value networks. Per update both collect 2048 × 80 = 163,840 env steps and take 4 × 32 Adam steps on
+# minibatches of 5,120.
 SHARED = {
     "num_envs": 2048,
     "learning_rate": 3e-4,
@@ -52,6 +53,7 @@ SHARED = {
     "epochs": 4,
     "minibatches": 32,
     "hidden": [256, 256],
+    "activation": "swish",
     "brax_unroll": 5,
     "brax_batch_size": 1024,   # 1024 × 32 minibatches × 5 = 163,840 = 2048 envs × 80 steps
     "our_unroll": 80,
@@ -158,6 +160,7 @@ def ours_overrides(task: str, num_envs: int, unroll: int, total: int, log_interv
             f"backend.reward_scale={SHARED['reward_scale']}",
             f"backend.update_epochs={SHARED['epochs']}",
             f"backend.num_minibatches={SHARED['minibatches']}",
+            f"backend.activation={SHARED['activation']}",
             "backend.max_grad_norm=0",
             "backend.init_log_std=-0.37",   # ≈ Brax's initial scale softplus(0) + 0.001
         ]
@@ -191,6 +194,7 @@ class _Budget(Exception):
 def run_brax(num_timesteps: int, num_evals: int, budget_s: float, num_envs: int, batch_size: int,
              minibatches: int, unroll: int, eval_envs: int, on_progress=None) -> dict[str, Any]:
     shim_jax()
+    import flax.linen as nn
     from brax import envs
     from brax.training.agents.ppo import networks as ppo_networks
     from brax.training.agents.ppo import train as ppo
@@ -236,7 +240,8 @@ def run_brax(num_timesteps: int, num_evals: int, budget_s: float, num_envs: int,
             seed=0,
             network_factory=partial(ppo_networks.make_ppo_networks,
                                     policy_hidden_layer_sizes=tuple(SHARED["hidden"]),
-                                    value_hidden_layer_sizes=tuple(SHARED["hidden"])),
+                                    value_hidden_layer_sizes=tuple(SHARED["hidden"]),
+                                    activation=getattr(nn, SHARED["activation"])),
             progress_fn=progress,
         )
     except _Budget:
@@ -352,6 +357,15 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--task-log-interval", type=int, default=20)
     parser.add_argument("--equivalence-only", action="store_true",
                         help="only compare our ant with Brax's step for step (cheap; CPU is fine)")
+    parser.add_argument("--ours-extra", default="",
+                        help="comma list of overrides for our ant run, e.g. backend.segment_length=5")
+    parser.add_argument("--variants", default="",
+                        help="extra ant runs of ours before the main one: NAME=OV,OV;NAME=OV (overrides as "
+                             "--ours-extra), each for --variant-steps steps")
+    parser.add_argument("--variant-steps", type=int, default=20_000_000)
+    parser.add_argument("--main-from-best-variant", action="store_true",
+                        help="our main ant run takes the overrides of the variant with the best last eval return "
+                             "(added to --ours-extra); every variant's curve is reported")
     parser.add_argument("--skip", default="", help="comma list of parts to skip: ceiling,ours,brax,reach,pick_place")
     args = parser.parse_args(argv)
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s: %(message)s")
@@ -399,6 +413,18 @@ def main(argv: list[str] | None = None) -> int:
     log_interval = max(1, round(args.ant_steps / per_update / (args.evals - 1)))  # evals as Brax's num_evals
     if smoke:
         log_interval = 1
+    for spec in filter(None, args.variants.split(";")):
+        name, _, extra = spec.partition("=")
+        log.info("(b') ours, ant, variant %s: %s", name, extra)
+        ov = ours_overrides("ant", n_envs, unroll, 2 * per_update if smoke else args.variant_steps, log_interval,
+                            8 if smoke else 128, args.ant_budget, runs / f"ours_ant_{name}", shared=True)
+        ov += [f"+ai.training.task.solver.unroll_substeps={bool(results.get('ceiling', {}).get('unroll_substeps'))}"]
+        try:
+            results[f"variant_{name}"] = {"overrides": extra, **run_ours(ov + list(filter(None, extra.split(","))))}
+        except Exception as err:  # noqa: BLE001 - one bad variant must not lose the others
+            log.exception("variant %s failed", name)
+            results[f"variant_{name}"] = {"overrides": extra, "error": repr(err), "history": []}
+        dump()
     if "ours" not in skip:
         log.info("(b) ours, ant")
         ov = ours_overrides("ant", n_envs, unroll, 2 * per_update if smoke else args.ant_steps, log_interval,
@@ -408,7 +434,12 @@ def main(argv: list[str] | None = None) -> int:
         # the substep loop form the ceiling measured faster (same physics either way)
         unroll_best = bool(results.get("ceiling", {}).get("unroll_substeps", False))
         ov += [f"+ai.training.task.solver.unroll_substeps={unroll_best}"]
-        results["ours_ant"] = run_ours(ov)
+        extra = args.ours_extra
+        if args.main_from_best_variant and (best := best_variant(results)):
+            log.info("main run takes variant %s: %s", best, results[best]["overrides"])
+            extra = ",".join(filter(None, [extra, results[best]["overrides"]]))
+        ov += list(filter(None, extra.split(",")))
+        results["ours_ant"] = {"overrides": extra, **run_ours(ov)}
         dump(with_plots=True)
     if "brax" not in skip:
         log.info("(c) Brax, ant")
@@ -448,6 +479,14 @@ def main(argv: list[str] | None = None) -> int:
     return 0
 
 
+def best_variant(results: dict[str, Any]) -> str | None:
+    """The variant whose last evaluation returned most (variants run the same number of steps)."""
+    last = {name: [h["eval/episode_return"] for h in run.get("history", []) if "eval/episode_return" in h]
+            for name, run in results.items() if name.startswith("variant_")}
+    scored = {name: evals[-1] for name, evals in last.items() if evals}
+    return max(scored, key=scored.get) if scored else None
+
+
 def summarize(r: dict[str, Any]) -> dict[str, Any]:
     s: dict[str, Any] = {"device": r["device"], "date_utc": r["date_utc"]}
     ceil = r.get("ceiling", {}).get("ours_env_steps_per_s")
@@ -468,6 +507,11 @@ def summarize(r: dict[str, Any]) -> dict[str, Any]:
         s["ours_final_eval"] = {"env_steps": oe[-1]["env_steps"], "return": oe[-1]["eval/episode_return"]}
     if be:
         s["brax_final_eval"] = {"env_steps": be[-1]["env_steps"], "return": be[-1]["eval/episode_reward"]}
+    for name, run in r.items():  # variants: eval return at each logged step, and steady speed
+        if name.startswith("variant_") and run.get("history"):
+            s[name] = {"overrides": run["overrides"], "sps": run["train_sps_steady_median"],
+                       "eval": [(h["env_steps"], round(h["eval/episode_return"], 1)) for h in run["history"]
+                                if "eval/episode_return" in h]}
     for task in ("reach", "pick_place"):
         h = r.get(f"ours_{task}", {}).get("history", [])
         if h:

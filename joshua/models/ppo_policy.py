@@ -20,6 +20,8 @@ from joshua.models.base import ModelBase, ModelConfig
 from joshua.models.observation import Observation
 from joshua.models.registry import ModelRegistry, ModelType
 
+MIN_STD = 0.001  # joshua.train.ppo.networks.MIN_STD, repeated: this module deploys without JAX
+
 log = logging.getLogger(__name__)
 
 
@@ -56,7 +58,9 @@ class NumpyActorCritic:
         self.critic = self.actor if self.shared else layers(p["critic"])
         self.mean_head = (np.asarray(p["Dense_0"]["kernel"]), np.asarray(p["Dense_0"]["bias"]))
         self.value_head = (np.asarray(p["Dense_1"]["kernel"]), np.asarray(p["Dense_1"]["bias"]))
-        self.log_std = np.asarray(p["log_std"])
+        # tanh_normal: the policy head holds [mean | raw scale]; the env gets tanh of the sample
+        self.squash = network.get("policy_distribution", "gaussian") == "tanh_normal"
+        self.log_std = None if self.squash else np.asarray(p["log_std"])
 
     def _mlp(self, x: np.ndarray, layers: list[tuple[np.ndarray, np.ndarray]]) -> np.ndarray:
         for w, b in layers:
@@ -65,10 +69,13 @@ class NumpyActorCritic:
 
     def __call__(self, obs: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         h = self._mlp(obs, self.actor)
-        mean = h @ self.mean_head[0] + self.mean_head[1]
+        head = h @ self.mean_head[0] + self.mean_head[1]
         hv = h if self.shared else self._mlp(obs, self.critic)
         value = (hv @ self.value_head[0] + self.value_head[1])[..., 0]
-        return mean, np.broadcast_to(self.log_std, mean.shape), value
+        if self.squash:
+            mean, raw_scale = np.split(head, 2, axis=-1)
+            return mean, np.log(np.logaddexp(0.0, raw_scale) + MIN_STD), value
+        return head, np.broadcast_to(self.log_std, head.shape), value
 
 
 class ObservationBuilder:
@@ -204,9 +211,8 @@ class PPOPolicyModel(ModelBase):
 
     def inference(self, processed_input: np.ndarray) -> np.ndarray:
         mean, log_std, _ = self.network(processed_input)
-        if self.deterministic:
-            return mean
-        return mean + np.exp(log_std) * self.rng.standard_normal(mean.shape)
+        raw = mean if self.deterministic else mean + np.exp(log_std) * self.rng.standard_normal(mean.shape)
+        return np.tanh(raw) if self.network.squash else raw
 
     def postprocess_output(self, raw_output: np.ndarray) -> dict:
         action = np.clip(raw_output, -1.0, 1.0)

@@ -151,14 +151,15 @@ def train_mjx(config: joshua_pb2.SystemConfig, tracker) -> TrainResult:
     metadata = {
         **env.metadata(),
         "network": {"hidden_sizes": list(cfg.hidden_sizes), "activation": cfg.activation,
-                    "shared_backbone": cfg.shared_backbone, "init_log_std": cfg.init_log_std},
+                    "shared_backbone": cfg.shared_backbone, "init_log_std": cfg.init_log_std,
+                    "policy_distribution": cfg.policy_distribution},
         "ppo": {f.name: getattr(cfg, f.name) for f in fields(cfg)},
         "seed": int(tc.seed),
         "config": message_to_dict(config),
     }
     eval_fn = None
     if cfg.eval_envs:
-        eval_fn = jax.jit(lambda p, n, k: evaluate(env, net.apply, p, n, k, cfg.eval_envs))
+        eval_fn = jax.jit(lambda p, n, k: evaluate(env, net.apply, p, n, k, cfg.eval_envs, cfg.squash))
     videos_on = primary and (viewer in ("video", "live") or tc.video_interval > 0)
     live = None
     if viewer == "live" and primary:
@@ -174,7 +175,8 @@ def train_mjx(config: joshua_pb2.SystemConfig, tracker) -> TrainResult:
     if videos_on:
         from joshua.train.video import make_recorder
 
-        recorder = make_recorder(env, net.apply, int(extra.get("video_steps", min(env.episode_length, 300))))
+        recorder = make_recorder(env, net.apply, int(extra.get("video_steps", min(env.episode_length, 300))),
+                                 cfg.squash)
 
     start_update, total = int(state.update), cfg.num_updates
     log_every = max(1, int(tc.log_interval or 10))

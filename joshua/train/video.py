@@ -16,11 +16,13 @@ import mujoco
 import numpy as np
 
 from joshua.envs.core import MjxEnv
+from joshua.train.ppo.networks import env_action
 
 log = logging.getLogger(__name__)
 
 
-def make_recorder(env: MjxEnv, apply_fn: Callable, num_steps: int) -> Callable[..., dict[str, jax.Array]]:
+def make_recorder(env: MjxEnv, apply_fn: Callable, num_steps: int,
+                  squash: bool = False) -> Callable[..., dict[str, jax.Array]]:
     """jit(params, normalizer, key) → per-step qpos and mocap_pos of one env under the
     deterministic policy."""
 
@@ -29,7 +31,7 @@ def make_recorder(env: MjxEnv, apply_fn: Callable, num_steps: int) -> Callable[.
 
         def one(state: Any, _: None) -> tuple[Any, dict[str, jax.Array]]:
             mean, _, _ = apply_fn(params, normalizer(state.obs))
-            nxt = env.step(state, mean)
+            nxt = env.step(state, env_action(mean, squash))
             return nxt, {"qpos": nxt.data.qpos, "mocap_pos": nxt.data.mocap_pos, "reward": nxt.reward}
 
         _, frames = jax.lax.scan(one, state, None, length=num_steps)

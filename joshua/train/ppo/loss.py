@@ -1,4 +1,5 @@
-"""The PPO objective: clipped surrogate + (optionally clipped) value loss − entropy bonus."""
+"""The PPO objective: clipped surrogate + (optionally clipped) value loss − entropy bonus, on
+precomputed advantages (CleanRL) or on short segments whose advantages it recomputes (Brax)."""
 
 from __future__ import annotations
 
@@ -8,7 +9,7 @@ from typing import Any
 import jax
 import jax.numpy as jnp
 
-from joshua.train.ppo.networks import gaussian_entropy, gaussian_kl, gaussian_log_prob
+from joshua.train.ppo.networks import gaussian_entropy, gaussian_kl, gaussian_log_prob, tanh_log_det_jacobian
 
 
 def normalize_advantages(adv: jax.Array, axis_name: str | None = None) -> jax.Array:
@@ -39,16 +40,64 @@ def ppo_loss(
     clip_vloss: bool,
     vf_coef: float,
     ent_coef: float,
+    squash: bool = False,
 ) -> tuple[jax.Array, dict[str, jax.Array]]:
     """`batch`: obs (normalised), action, logp, value, advantage (normalised), target; optionally
-    old_mean/old_log_std (the policy before this update) for the analytic KL stat."""
+    old_mean/old_log_std (the policy before this update) for the analytic KL stat. `squash`: the
+    tanh_normal policy, whose entropy counts the tanh (see `_entropy`)."""
     mean, log_std, value = apply_fn(params, batch["obs"])
+    return _objective(mean, log_std, value, batch, batch["advantage"], batch["target"], clip_coef, clip_vloss,
+                      vf_coef, ent_coef, squash)
+
+
+def segment_ppo_loss(
+    params: Any,
+    apply_fn: Callable[..., tuple[jax.Array, jax.Array, jax.Array]],
+    batch: dict[str, jax.Array],
+    gae: Callable[..., tuple[jax.Array, jax.Array]],
+    norm_adv: bool,
+    axis_name: str | None,
+    clip_coef: float,
+    clip_vloss: bool,
+    vf_coef: float,
+    ent_coef: float,
+    squash: bool = False,
+) -> tuple[jax.Array, dict[str, jax.Array]]:
+    """Brax's PPO loss: a minibatch of short segments (B, L) whose advantages and value targets are
+    recomputed here with the current value function, bootstrapped from `bootstrap_obs` (the obs
+    after each segment). `gae(rewards, values, bootstrap, dones, truncations)` is time-major."""
+    length = batch["action"].shape[1]
+    obs = jnp.concatenate([batch["obs"], batch["bootstrap_obs"][:, None]], axis=1)
+    mean, log_std, value = apply_fn(params, obs)
+    fixed = jax.lax.stop_gradient(value)
+    advantage, target = gae(batch["reward"].T, fixed[:, :length].T, fixed[:, length],
+                            batch["done"].T, batch["truncation"].T)
+    advantage, target = advantage.T, target.T
+    if norm_adv:
+        advantage = normalize_advantages(advantage, axis_name)
+    return _objective(mean[:, :length], log_std[:, :length], value[:, :length], batch, advantage, target,
+                      clip_coef, clip_vloss, vf_coef, ent_coef, squash)
+
+
+def _objective(
+    mean: jax.Array,
+    log_std: jax.Array,
+    value: jax.Array,
+    batch: dict[str, jax.Array],
+    advantage: jax.Array,
+    target: jax.Array,
+    clip_coef: float,
+    clip_vloss: bool,
+    vf_coef: float,
+    ent_coef: float,
+    squash: bool,
+) -> tuple[jax.Array, dict[str, jax.Array]]:
     logp = gaussian_log_prob(batch["action"], mean, log_std)
     log_ratio = logp - batch["logp"]
     ratio = jnp.exp(log_ratio)
-    pg = policy_loss(ratio, batch["advantage"], clip_coef)
-    vl = value_loss(value, batch["value"], batch["target"], clip_coef, clip_vloss)
-    entropy = jnp.mean(gaussian_entropy(log_std))
+    pg = policy_loss(ratio, advantage, clip_coef)
+    vl = value_loss(value, batch["value"], target, clip_coef, clip_vloss)
+    entropy = jnp.mean(_entropy(mean, log_std, batch["action"], squash))
     loss = pg + vf_coef * vl - ent_coef * entropy
     stats = {
         "loss/policy": pg,
@@ -56,8 +105,20 @@ def ppo_loss(
         "loss/entropy": entropy,
         "loss/approx_kl": jnp.mean((ratio - 1.0) - log_ratio),
         "loss/clip_fraction": jnp.mean((jnp.abs(ratio - 1.0) > clip_coef).astype(jnp.float32)),
+        "policy/std": jax.lax.stop_gradient(jnp.mean(jnp.exp(log_std))),
     }
     if "old_mean" in batch:  # analytic KL to the pre-update policy (the adaptive learning rate reads it)
         kl = gaussian_kl(batch["old_mean"], batch["old_log_std"], mean, log_std)
         stats["loss/kl"] = jax.lax.stop_gradient(jnp.mean(kl))
     return loss, stats
+
+
+def _entropy(mean: jax.Array, log_std: jax.Array, action: jax.Array, squash: bool) -> jax.Array:
+    """The Gaussian's entropy; for tanh_normal, Brax's one-sample estimate of the squashed entropy,
+    H(u) + E[log |d tanh(u)/du|], which penalises saturating the tanh. The sample is the rollout's own
+    u, rewritten as mean + std · ε (ε fixed) so that the gradient reaches both mean and std."""
+    entropy = gaussian_entropy(log_std)
+    if not squash:
+        return entropy
+    eps = jax.lax.stop_gradient((action - mean) * jnp.exp(-log_std))
+    return entropy + tanh_log_det_jacobian(mean + jnp.exp(log_std) * eps)

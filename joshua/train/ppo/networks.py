@@ -1,6 +1,8 @@
-"""Actor-critic (Flax) with a state-independent-std Gaussian policy, and a running observation
-normaliser. CleanRL's continuous-action PPO layout: orthogonal init, √2 hidden gain, 0.01 on the
-policy mean and 1.0 on the value head; hidden sizes, activation and a shared trunk are config."""
+"""Actor-critic (Flax) and a running observation normaliser. CleanRL's continuous-action PPO layout:
+orthogonal init, √2 hidden gain, 0.01 on the policy head and 1.0 on the value head; hidden sizes,
+activation and a shared trunk are config. Two policies: "gaussian" (CleanRL: a state-independent
+log std, actions used as sampled) and "tanh_normal" (Brax: the std is softplus(head) + 0.001, state
+dependent, and the env gets tanh of the sample, so actions stay in [-1, 1])."""
 
 from __future__ import annotations
 
@@ -14,6 +16,8 @@ from flax import struct
 
 ACTIVATIONS = {"relu": nn.relu, "tanh": nn.tanh, "elu": nn.elu, "swish": nn.swish, "gelu": nn.gelu}
 LOG_2PI_E = math.log(2 * math.pi * math.e)
+DISTRIBUTIONS = ("gaussian", "tanh_normal")
+MIN_STD = 0.001  # Brax's NormalTanhDistribution min_std
 
 
 def _dense(size: int, gain: float) -> nn.Dense:
@@ -40,6 +44,7 @@ class ActorCritic(nn.Module):
     activation: str = "relu"
     shared_backbone: bool = False
     init_log_std: float = 0.0
+    distribution: str = "gaussian"
 
     @nn.compact
     def __call__(self, obs: jax.Array) -> tuple[jax.Array, jax.Array, jax.Array]:
@@ -49,10 +54,25 @@ class ActorCritic(nn.Module):
         else:
             pi = MLP(self.hidden_sizes, self.activation, name="actor")(obs)
             vf = MLP(self.hidden_sizes, self.activation, name="critic")(obs)
+        if self.distribution == "tanh_normal":
+            head = _dense(2 * self.action_size, 0.01)(pi)
+            mean, raw_scale = jnp.split(head, 2, axis=-1)
+            value = _dense(1, 1.0)(vf)[..., 0]
+            return mean, jnp.log(nn.softplus(raw_scale) + MIN_STD), value
         mean = _dense(self.action_size, 0.01)(pi)
         value = _dense(1, 1.0)(vf)[..., 0]
         log_std = self.param("log_std", nn.initializers.constant(self.init_log_std), (self.action_size,))
         return mean, jnp.broadcast_to(log_std, mean.shape), value
+
+
+def env_action(raw: jax.Array, squash: bool) -> jax.Array:
+    """The policy's sample (or mean) → the action the env gets: tanh for the tanh_normal policy."""
+    return jnp.tanh(raw) if squash else raw
+
+
+def tanh_log_det_jacobian(raw: jax.Array) -> jax.Array:
+    """log |d tanh(u)/du| summed over action dims, in the stable form 2 (log 2 − u − softplus(−2u))."""
+    return jnp.sum(2.0 * (math.log(2.0) - raw - jax.nn.softplus(-2.0 * raw)), axis=-1)
 
 
 def gaussian_log_prob(x: jax.Array, mean: jax.Array, log_std: jax.Array) -> jax.Array:

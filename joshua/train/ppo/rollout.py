@@ -10,7 +10,7 @@ import jax
 import jax.numpy as jnp
 
 from joshua.envs.core import EnvState, MjxEnv
-from joshua.train.ppo.networks import Normalizer, gaussian_log_prob
+from joshua.train.ppo.networks import Normalizer, env_action, gaussian_log_prob
 
 Apply = Callable[..., tuple[jax.Array, jax.Array, jax.Array]]
 
@@ -24,10 +24,13 @@ def collect(
     key: jax.Array,
     num_steps: int,
     noise_slice: Callable[[jax.Array], jax.Array] | None = None,
+    squash: bool = False,
 ) -> tuple[EnvState, dict[str, jax.Array]]:
     """Unroll `num_steps` steps of all (local) envs. `noise_slice(key)` may draw the action noise
     for the global batch and return this device's rows, so results do not depend on the device
-    count. Returns the last env state and time-major transitions."""
+    count. `squash`: the env gets tanh of the sample (tanh_normal policy); the transitions keep the
+    sample itself, whose Gaussian log-probability the PPO ratio needs. Returns the last env state and
+    time-major transitions."""
     step_fn = jax.vmap(env.step)
 
     def one(carry: tuple[EnvState, jax.Array], _: None) -> tuple[tuple[EnvState, jax.Array], dict]:
@@ -37,7 +40,7 @@ def collect(
         noise = noise_slice(k) if noise_slice is not None else jax.random.normal(k, mean.shape)
         action = mean + jnp.exp(log_std) * noise
         logp = gaussian_log_prob(action, mean, log_std)
-        nxt = step_fn(state, action)
+        nxt = step_fn(state, env_action(action, squash))
         transition = {
             "obs": state.obs,
             "action": action,
@@ -78,7 +81,8 @@ def episode_metrics(traj: dict[str, Any], axis_name: str | None = None) -> dict[
 
 
 def evaluate(
-    env: MjxEnv, apply_fn: Apply, params: Any, normalizer: Normalizer, key: jax.Array, num_envs: int
+    env: MjxEnv, apply_fn: Apply, params: Any, normalizer: Normalizer, key: jax.Array, num_envs: int,
+    squash: bool = False,
 ) -> dict[str, jax.Array]:
     """Mean return (and success) of `num_envs` full episodes with the deterministic (mean) policy."""
     state = jax.vmap(env.reset)(jax.random.split(key, num_envs))
@@ -87,7 +91,7 @@ def evaluate(
     def one(carry: tuple, _: None) -> tuple[tuple, None]:
         state, alive, ret, length, success = carry
         mean, _, _ = apply_fn(params, normalizer(state.obs))
-        nxt = step_fn(state, mean)
+        nxt = step_fn(state, env_action(mean, squash))
         ret = ret + alive * nxt.reward
         length = length + alive
         if "success" in nxt.metrics:

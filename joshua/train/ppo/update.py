@@ -23,8 +23,8 @@ from jax.sharding import PartitionSpec as P
 
 from joshua.envs.core import EnvState, MjxEnv
 from joshua.train.ppo.gae import compute_gae
-from joshua.train.ppo.loss import normalize_advantages, ppo_loss
-from joshua.train.ppo.networks import ActorCritic, Normalizer
+from joshua.train.ppo.loss import normalize_advantages, ppo_loss, segment_ppo_loss
+from joshua.train.ppo.networks import DISTRIBUTIONS, ActorCritic, Normalizer
 from joshua.train.ppo.rollout import collect, episode_metrics
 from joshua.train.ppo.schedule import (
     SCHEDULES,
@@ -70,16 +70,32 @@ class PPOSettings:
     max_learning_rate: float = 1e-2
     norm_adv_batch: bool = False          # normalise advantages over the whole batch (rsl_rl), not per minibatch
     adam_eps: float = 1e-5
+    segment_length: int = 0               # >0: Brax's scheme, GAE recomputed per minibatch on segments of this length
+    policy_distribution: str = "gaussian"  # or "tanh_normal" (Brax's policy, joshua/train/ppo/networks.py)
+
 
     def __post_init__(self) -> None:
         if self.lr_schedule not in SCHEDULES:
             raise ValueError(f"ai.training.ppo.lr_schedule {self.lr_schedule!r}: allowed {', '.join(SCHEDULES)}")
         if self.lr_schedule == "adaptive" and self.anneal_lr:
             raise ValueError("ai.training.ppo: anneal_lr and lr_schedule 'adaptive' exclude each other")
+        if self.policy_distribution not in DISTRIBUTIONS:
+            raise ValueError(f"ai.training.ppo.policy_distribution {self.policy_distribution!r}: allowed "
+                             f"{', '.join(DISTRIBUTIONS)}")
+        if self.segment_length and self.num_steps % self.segment_length:
+            raise ValueError(f"ai.training.ppo.segment_length = {self.segment_length} must divide "
+                             f"num_steps = {self.num_steps}")
+        if self.segment_length and self.norm_adv_batch:
+            raise ValueError("ai.training.ppo: norm_adv_batch needs advantages before the epochs; "
+                             "segment_length > 0 recomputes them per minibatch")
 
     @property
     def adaptive_lr(self) -> bool:
         return self.lr_schedule == "adaptive"
+
+    @property
+    def squash(self) -> bool:
+        return self.policy_distribution == "tanh_normal"
 
     @property
     def batch_size(self) -> int:
@@ -91,7 +107,7 @@ class PPOSettings:
 
     def network(self, action_size: int) -> ActorCritic:
         return ActorCritic(action_size, tuple(self.hidden_sizes), self.activation, self.shared_backbone,
-                           self.init_log_std)
+                           self.init_log_std, self.policy_distribution)
 
 
 @struct.dataclass
@@ -146,16 +162,38 @@ def replicate(tree: Any, mesh: Mesh) -> Any:
     return jax.device_put(tree, NamedSharding(mesh, P()))
 
 
+def to_segments(x: jax.Array, length: int) -> jax.Array:
+    """Time-major (T, E, ...) → (E·T/length, length, ...): segment s of env e is row s·E + e."""
+    x = x.reshape((x.shape[0] // length, length) + x.shape[1:])
+    return jnp.swapaxes(x, 1, 2).reshape((-1, length) + x.shape[3:])
+
+
+def cut_segments(traj: dict[str, jax.Array], normalizer: Normalizer, last_obs: jax.Array,
+                 length: int) -> dict[str, jax.Array]:
+    """The rollout cut into segments, each with the (normalised) obs after it for its bootstrap value;
+    `last_obs` is the obs after the whole unroll."""
+    obs = normalizer(jnp.concatenate([traj["obs"], last_obs[None]], axis=0))
+    after = obs[length::length]  # (T/length, E, obs)
+    data = {name: to_segments(traj[name], length)
+            for name in ("action", "logp", "value", "reward", "done", "truncation")}
+    data["obs"] = to_segments(obs[:-1], length)
+    data["bootstrap_obs"] = after.reshape((-1,) + after.shape[2:])
+    return data
+
+
 def make_update(env: MjxEnv, cfg: PPOSettings, mesh: Mesh):
     """(TrainState, EnvState) → (TrainState, EnvState, metrics), jitted and donated."""
     n_dev = mesh.devices.size
     if cfg.num_envs % n_dev:
         raise ValueError(f"ai.training.ppo.num_envs = {cfg.num_envs} must be divisible by the {n_dev} devices")
     local_envs = cfg.num_envs // n_dev
-    local_batch = local_envs * cfg.num_steps
+    segment = cfg.segment_length
+    # the shuffled units: single steps, or (Brax) whole segments of `segment` steps
+    local_batch = local_envs * (cfg.num_steps // segment if segment else cfg.num_steps)
     if local_batch % cfg.num_minibatches:
+        unit = "num_steps / segment_length" if segment else "num_steps"
         raise ValueError(
-            f"ai.training.ppo: num_envs/devices × num_steps = {local_batch} is not divisible by "
+            f"ai.training.ppo: num_envs/devices × {unit} = {local_batch} is not divisible by "
             f"num_minibatches = {cfg.num_minibatches}"
         )
     net = cfg.network(env.action_size)
@@ -168,10 +206,15 @@ def make_update(env: MjxEnv, cfg: PPOSettings, mesh: Mesh):
 
     def sgd_step(carry: tuple, batch: dict[str, jax.Array]) -> tuple[tuple, dict[str, jax.Array]]:
         params, opt_state, stop = carry
-        if cfg.norm_adv and not cfg.norm_adv_batch:
-            batch = {**batch, "advantage": normalize_advantages(batch["advantage"], AXIS)}
-        grad_fn = jax.grad(ppo_loss, has_aux=True)
-        grads, stats = grad_fn(params, apply_fn, batch, cfg.clip_coef, cfg.clip_vloss, cfg.vf_coef, cfg.ent_coef)
+        if segment:
+            grads, stats = jax.grad(segment_ppo_loss, has_aux=True)(
+                params, apply_fn, batch, gae, cfg.norm_adv, AXIS, cfg.clip_coef, cfg.clip_vloss, cfg.vf_coef,
+                cfg.ent_coef, cfg.squash)
+        else:
+            if cfg.norm_adv and not cfg.norm_adv_batch:
+                batch = {**batch, "advantage": normalize_advantages(batch["advantage"], AXIS)}
+            grads, stats = jax.grad(ppo_loss, has_aux=True)(
+                params, apply_fn, batch, cfg.clip_coef, cfg.clip_vloss, cfg.vf_coef, cfg.ent_coef, cfg.squash)
         grads, stats = jax.lax.pmean((grads, stats), AXIS)
         if cfg.adaptive_lr:  # rsl_rl: this minibatch's KL sets the rate of its own step
             lr = adaptive_learning_rate(current_learning_rate(opt_state), stats["loss/kl"], cfg.desired_kl,
@@ -186,6 +229,10 @@ def make_update(env: MjxEnv, cfg: PPOSettings, mesh: Mesh):
             stop = stop | (stats["loss/approx_kl"] > cfg.target_kl)
         return (new_params, new_opt_state, stop), stats
 
+    def gae(rewards, values, bootstrap, dones, truncations):
+        return compute_gae(rewards * cfg.reward_scale, values, bootstrap, dones, truncations, cfg.gamma,
+                           cfg.gae_lambda)
+
     def epoch(carry: tuple, key: jax.Array, data: dict[str, jax.Array]) -> tuple[tuple, dict[str, jax.Array]]:
         perm = jax.random.permutation(key, local_batch)
         shuffled = jax.tree.map(
@@ -196,22 +243,26 @@ def make_update(env: MjxEnv, cfg: PPOSettings, mesh: Mesh):
     def update(ts: TrainState, env_state: EnvState) -> tuple[TrainState, EnvState, dict[str, jax.Array]]:
         key, roll_key, perm_key = jax.random.split(ts.key, 3)
         env_state, traj = collect(env, apply_fn, ts.params, ts.normalizer, env_state, roll_key,
-                                  cfg.num_steps, noise_slice)
+                                  cfg.num_steps, noise_slice, cfg.squash)
         normalizer = ts.normalizer.update(traj["obs"], AXIS) if cfg.normalize_observations else ts.normalizer
-        _, _, bootstrap = apply_fn(ts.params, ts.normalizer(env_state.obs))
-        advantages, targets = compute_gae(
-            traj["reward"] * cfg.reward_scale, traj["value"], bootstrap, traj["done"], traj["truncation"],
-            cfg.gamma, cfg.gae_lambda,
-        )
-        flat = lambda x: x.reshape((-1,) + x.shape[2:])  # noqa: E731
-        data = {
-            "obs": flat(normalizer(traj["obs"])),
-            "action": flat(traj["action"]),
-            "logp": flat(traj["logp"]),
-            "value": flat(traj["value"]),
-            "advantage": flat(advantages),
-            "target": flat(targets),
-        }
+        if segment:
+            data = cut_segments(traj, normalizer, env_state.obs, segment)
+            flat = partial(to_segments, length=segment)
+        else:
+            _, _, bootstrap = apply_fn(ts.params, ts.normalizer(env_state.obs))
+            advantages, targets = compute_gae(
+                traj["reward"] * cfg.reward_scale, traj["value"], bootstrap, traj["done"], traj["truncation"],
+                cfg.gamma, cfg.gae_lambda,
+            )
+            flat = lambda x: x.reshape((-1,) + x.shape[2:])  # noqa: E731
+            data = {
+                "obs": flat(normalizer(traj["obs"])),
+                "action": flat(traj["action"]),
+                "logp": flat(traj["logp"]),
+                "value": flat(traj["value"]),
+                "advantage": flat(advantages),
+                "target": flat(targets),
+            }
         if cfg.norm_adv and cfg.norm_adv_batch:
             data["advantage"] = normalize_advantages(data["advantage"], AXIS)
         if cfg.adaptive_lr:  # the rollout policy, for KL(old ‖ new) per minibatch
@@ -225,7 +276,6 @@ def make_update(env: MjxEnv, cfg: PPOSettings, mesh: Mesh):
         )
         metrics = episode_metrics(traj, AXIS)
         metrics.update(jax.tree.map(jnp.mean, stats))
-        metrics["policy/std"] = jnp.mean(jnp.exp(params["params"]["log_std"]))
         if cfg.adaptive_lr:
             metrics["learning_rate"] = current_learning_rate(opt_state)
         new_ts = TrainState(

@@ -1,0 +1,115 @@
+"""Brax's advantage scheme (`segment_length` > 0): the rollout cut into segments, GAE recomputed in
+every minibatch with the current value function. Checked against the CleanRL path it must equal."""
+
+from __future__ import annotations
+
+from functools import partial
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from joshua.config.compose import compose_system_config
+from joshua.envs import make_env
+from joshua.train.ppo.gae import compute_gae
+from joshua.train.ppo.loss import normalize_advantages, ppo_loss, segment_ppo_loss
+from joshua.train.ppo.networks import ActorCritic, Normalizer, gaussian_log_prob
+from joshua.train.ppo.update import (
+    PPOSettings,
+    cut_segments,
+    init_train_state,
+    make_mesh,
+    make_update,
+    replicate,
+    reset_envs,
+    to_segments,
+)
+
+
+def test_segments_keep_each_env_in_time_order_with_the_obs_after_them():
+    steps, envs, length = 6, 3, 2
+    t, e = np.meshgrid(np.arange(steps), np.arange(envs), indexing="ij")
+    code = jnp.asarray(100 * t + e, jnp.float32)  # (T, E): step t of env e
+    seg = np.asarray(to_segments(code, length))
+    assert seg.shape == (steps // length * envs, length)
+    for s in range(steps // length):
+        for env in range(envs):
+            np.testing.assert_array_equal(seg[s * envs + env], [100 * (s * length + k) + env for k in range(length)])
+    traj = {name: code for name in ("action", "logp", "value", "reward", "done", "truncation")}
+    traj["obs"] = code[..., None]
+    last = jnp.asarray(100 * steps + np.arange(envs), jnp.float32)[:, None]
+    scale_down = Normalizer(jnp.zeros(1), jnp.full(1, 1e8), jnp.ones(()))  # obs / 1e4, inside the ±10 clip
+    data = cut_segments(traj, scale_down, last, length)
+    after = np.round(np.asarray(data["bootstrap_obs"])[:, 0] * 1e4)
+    # the obs after segment s of env e is step (s + 1)·L of env e; after the last one, `last` (coded alike)
+    np.testing.assert_array_equal(after, [100 * (s + 1) * length + env for s in range(steps // length)
+                                          for env in range(envs)])
+
+
+def test_segment_loss_equals_the_cleanrl_loss_on_per_segment_gae():
+    segments, length, obs_size, gamma, lam = 6, 4, 5, 0.97, 0.95
+    net = ActorCritic(2, (16, 16))
+    params = net.init(jax.random.PRNGKey(0), jnp.zeros((1, obs_size)))
+    k = jax.random.split(jax.random.PRNGKey(1), 4)
+    obs = jax.random.normal(k[0], (segments, length, obs_size))
+    after = jax.random.normal(k[1], (segments, obs_size))
+    reward = jax.random.normal(k[2], (segments, length))
+    done = jnp.zeros((segments, length)).at[1, 2].set(1.0).at[3, 3].set(1.0)
+    truncation = jnp.zeros((segments, length)).at[3, 3].set(1.0)  # segment 3 ends in a time-out
+    mean, log_std, value = net.apply(params, obs)
+    action = mean + 0.2 * jax.random.normal(k[3], mean.shape)
+    batch = {"obs": obs, "bootstrap_obs": after, "action": action, "logp": gaussian_log_prob(action, mean, log_std),
+             "value": value, "reward": reward, "done": done, "truncation": truncation}
+    gae = partial(compute_gae, gamma=gamma, gae_lambda=lam)
+    loss, stats = segment_ppo_loss(params, net.apply, batch, gae, True, None, 0.3, False, 0.5, 0.01)
+
+    _, _, boot = net.apply(params, after)
+    adv, target = compute_gae(reward.T, value.T, boot, done.T, truncation.T, gamma, lam)
+    flat = {"obs": obs.reshape(-1, obs_size), "action": action.reshape(-1, 2), "logp": batch["logp"].ravel(),
+            "value": value.ravel(), "advantage": normalize_advantages(adv.T.ravel()), "target": target.T.ravel()}
+    ref_loss, ref_stats = ppo_loss(params, net.apply, flat, 0.3, False, 0.5, 0.01)
+    assert float(loss) == pytest.approx(float(ref_loss), rel=1e-5, abs=1e-6)
+    assert float(stats["loss/value"]) == pytest.approx(float(ref_stats["loss/value"]), rel=1e-5)
+    # the gradient flows through the policy and the value head, never through the GAE targets
+    grads = jax.grad(lambda p: segment_ppo_loss(p, net.apply, batch, gae, True, None, 0.3, False, 0.5, 0.01)[0])(
+        params)
+    ref = jax.grad(lambda p: ppo_loss(p, net.apply, flat, 0.3, False, 0.5, 0.01)[0])(params)
+    for a, b in zip(jax.tree.leaves(grads), jax.tree.leaves(ref), strict=True):
+        np.testing.assert_allclose(np.asarray(a), np.asarray(b), rtol=1e-4, atol=1e-6)
+
+
+@pytest.fixture(scope="module")
+def reach_env():
+    config = compose_system_config("train", ["task=reach", "ai.training.task.episode_length=6",
+                                             "ai.training.task.physics_substeps=2"])
+    return make_env(config.ai.training.task)
+
+
+@pytest.mark.parametrize("distribution", ["gaussian", "tanh_normal"])
+def test_one_segment_per_unroll_gives_the_cleanrl_update(reach_env, distribution):
+    """One minibatch, one epoch, no obs normalisation: recomputing GAE with the params that collected
+    the rollout must give the CleanRL update exactly (up to float round-off)."""
+    base = dict(num_envs=8, num_steps=8, update_epochs=1, num_minibatches=1, hidden_sizes=(16, 16),
+                learning_rate=1e-2, normalize_observations=False, gamma=0.97, reward_scale=10.0,
+                ent_coef=0.01, policy_distribution=distribution)
+    mesh = make_mesh(jax.devices()[:1])
+    params = []
+    for segment in (0, 8):
+        cfg = PPOSettings(**base, segment_length=segment)
+        update = make_update(reach_env, cfg, mesh)
+        ts = replicate(init_train_state(reach_env, cfg, 0), mesh)
+        es = reset_envs(reach_env, jax.random.PRNGKey(3), cfg.num_envs, mesh)
+        for _ in range(2):
+            ts, es, metrics = update(ts, es)
+        assert np.isfinite(float(metrics["loss/value"]))
+        params.append(jax.tree.leaves(jax.device_get(ts.params)))
+    for a, b in zip(*params, strict=True):
+        np.testing.assert_allclose(np.asarray(b), np.asarray(a), rtol=1e-3, atol=1e-5)
+
+
+def test_bad_segment_lengths_name_the_field():
+    with pytest.raises(ValueError, match="segment_length = 3 must divide num_steps = 8"):
+        PPOSettings(num_steps=8, segment_length=3)
+    with pytest.raises(ValueError, match="norm_adv_batch"):
+        PPOSettings(num_steps=8, segment_length=4, norm_adv_batch=True)
