@@ -107,7 +107,8 @@ def stepping_rate(step_fn, state, action_size: int, num_envs: int, steps: int, r
 
 
 def ceiling(num_envs: int, steps: int, reps: int, unroll_check: bool) -> dict[str, float]:
-    """Raw stepping of our ant env (substep loop rolled and unrolled) and of Brax's ant env."""
+    """Raw stepping of our ant env (substep loop rolled and unrolled), of Brax's bare ant env and of
+    Brax's ant as its PPO steps it (with its auto-reset and episode wrappers)."""
     from joshua.config.compose import compose_system_config
     from joshua.envs import make_env
 
@@ -128,6 +129,14 @@ def ceiling(num_envs: int, steps: int, reps: int, unroll_check: bool) -> dict[st
         bstate = jax.jit(jax.vmap(benv.reset))(jax.random.split(jax.random.PRNGKey(0), num_envs))
         out["brax_env_steps_per_s"] = stepping_rate(jax.vmap(benv.step), bstate, benv.action_size,
                                                     num_envs, steps, reps)
+        # Brax PPO's own training env: VmapWrapper + EpisodeWrapper + AutoResetWrapper, the
+        # like-for-like peer of ours (which auto-resets and counts episode steps too)
+        from brax.envs.wrappers import training as brax_wrappers
+
+        wrapped = brax_wrappers.wrap(benv, episode_length=1000, action_repeat=1)
+        wstate = jax.jit(wrapped.reset)(jax.random.split(jax.random.PRNGKey(0), num_envs))
+        out["brax_training_env_steps_per_s"] = stepping_rate(wrapped.step, wstate, benv.action_size,
+                                                             num_envs, steps, reps)
     except Exception as err:  # noqa: BLE001 - the bench reports what it could not measure
         out["brax_env_error"] = repr(err)
     return out
@@ -494,6 +503,7 @@ def summarize(r: dict[str, Any]) -> dict[str, Any]:
     brax = r.get("brax_ant", {})
     o_sps, b_sps = ours.get("train_sps_steady_median"), brax.get("train_sps_median")
     s.update(ceiling_sps=ceil, brax_env_ceiling_sps=r.get("ceiling", {}).get("brax_env_steps_per_s"),
+             brax_training_env_ceiling_sps=r.get("ceiling", {}).get("brax_training_env_steps_per_s"),
              ours_train_sps=o_sps, brax_train_sps=b_sps)
     if o_sps and b_sps:
         s["speed_ratio_ours_over_brax"] = o_sps / b_sps
