@@ -422,12 +422,14 @@ def main(argv: list[str] | None = None) -> int:
     log_interval = max(1, round(args.ant_steps / per_update / (args.evals - 1)))  # evals as Brax's num_evals
     if smoke:
         log_interval = 1
+    # the substep loop form the ceiling measured faster (same physics either way), for every run of ours
+    unroll_best = bool(results.get("ceiling", {}).get("unroll_substeps", False))
     for spec in filter(None, args.variants.split(";")):
         name, _, extra = spec.partition("=")
         log.info("(b') ours, ant, variant %s: %s", name, extra)
         ov = ours_overrides("ant", n_envs, unroll, 2 * per_update if smoke else args.variant_steps, log_interval,
                             8 if smoke else 128, args.ant_budget, runs / f"ours_ant_{name}", shared=True)
-        ov += [f"+ai.training.task.solver.unroll_substeps={bool(results.get('ceiling', {}).get('unroll_substeps'))}"]
+        ov += [f"+ai.training.task.solver.unroll_substeps={unroll_best}"]
         try:
             results[f"variant_{name}"] = {"overrides": extra, **run_ours(ov + list(filter(None, extra.split(","))))}
         except Exception as err:  # noqa: BLE001 - one bad variant must not lose the others
@@ -440,8 +442,6 @@ def main(argv: list[str] | None = None) -> int:
                             8 if smoke else 128, args.ant_budget, runs / "ours_ant", shared=True)
         if smoke:
             ov += [f"backend.num_minibatches={minibatches}", "ai.training.task.episode_length=20"]
-        # the substep loop form the ceiling measured faster (same physics either way)
-        unroll_best = bool(results.get("ceiling", {}).get("unroll_substeps", False))
         ov += [f"+ai.training.task.solver.unroll_substeps={unroll_best}"]
         extra = args.ours_extra
         if args.main_from_best_variant and (best := best_variant(results)):

@@ -54,13 +54,14 @@ class ActorCritic(nn.Module):
         else:
             pi = MLP(self.hidden_sizes, self.activation, name="actor")(obs)
             vf = MLP(self.hidden_sizes, self.activation, name="critic")(obs)
-        if self.distribution == "tanh_normal":
-            head = _dense(2 * self.action_size, 0.01)(pi)
-            mean, raw_scale = jnp.split(head, 2, axis=-1)
-            value = _dense(1, 1.0)(vf)[..., 0]
-            return mean, jnp.log(nn.softplus(raw_scale) + MIN_STD), value
-        mean = _dense(self.action_size, 0.01)(pi)
+        squash = self.distribution == "tanh_normal"
+        # the policy head first (Dense_0), the value head second (Dense_1): PPO_POLICY reads them by name
+        head = _dense((2 if squash else 1) * self.action_size, 0.01)(pi)
         value = _dense(1, 1.0)(vf)[..., 0]
+        if squash:  # [mean | raw scale]
+            mean, raw_scale = jnp.split(head, 2, axis=-1)
+            return mean, jnp.log(nn.softplus(raw_scale) + MIN_STD), value
+        mean = head
         log_std = self.param("log_std", nn.initializers.constant(self.init_log_std), (self.action_size,))
         return mean, jnp.broadcast_to(log_std, mean.shape), value
 

@@ -250,10 +250,7 @@ def make_update(env: MjxEnv, cfg: PPOSettings, mesh: Mesh):
             flat = partial(to_segments, length=segment)
         else:
             _, _, bootstrap = apply_fn(ts.params, ts.normalizer(env_state.obs))
-            advantages, targets = compute_gae(
-                traj["reward"] * cfg.reward_scale, traj["value"], bootstrap, traj["done"], traj["truncation"],
-                cfg.gamma, cfg.gae_lambda,
-            )
+            advantages, targets = gae(traj["reward"], traj["value"], bootstrap, traj["done"], traj["truncation"])
             flat = lambda x: x.reshape((-1,) + x.shape[2:])  # noqa: E731
             data = {
                 "obs": flat(normalizer(traj["obs"])),
