@@ -86,6 +86,7 @@ def test_isaac_ant_model_and_layout_follow_isaac(ant):
     hinge_dofs = ant.ctx.joint_qvel
     np.testing.assert_allclose(m.dof_armature[hinge_dofs], 0.01)
     np.testing.assert_allclose(m.dof_damping[hinge_dofs], 0.1)
+    assert m.opt.integrator == mujoco.mjtIntegrator.mjINT_RK4      # Euler diverges with these joints
 
 
 def test_backend_isaac_task_ant_is_the_isaac_port_and_mjx_ant_is_unchanged():
@@ -208,6 +209,8 @@ def test_trileg_asset_layout_and_passive_stand(trileg):
     assert [t["size"] for t in trileg.observation_layout] == [1, 3, 3, 1, 1, 1, 1, 1, 9, 9, 9]
     assert trileg.ctx.joint_names == [f"{j}_{i}" for i in (1, 2, 3) for j in ("hip_yaw", "hip_pitch", "knee")]
     np.testing.assert_allclose(m.actuator_gear[:, 0], 7.5)
+    np.testing.assert_allclose(m.dof_armature[trileg.ctx.joint_qvel], 0.1)   # geared motors (stable Euler)
+    assert m.opt.integrator == mujoco.mjtIntegrator.mjINT_EULER
     assert 0.7 < float(m.body_subtreemass[1]) < 0.8                  # 0.76 kg
     d = mujoco.MjData(m)
     d.qpos[:] = trileg.ctx.init_qpos
@@ -221,6 +224,23 @@ def test_trileg_asset_layout_and_passive_stand(trileg):
         d.ctrl[:] = 0.0
         mujoco.mj_step(m, d)
     assert 0.33 < d.qpos[2] < 0.45
+
+
+@pytest.mark.parametrize("name", ["ant", "trileg"])
+def test_saturated_torques_stay_bounded(name, request):
+    """Bang-bang actions at the effort limit, 300 steps: with Euler and the Isaac ant's joints both
+    robots diverged to |qvel| ~1e12 (the reason for isaac_ant's RK4 and the trileg's armature)."""
+    env = request.getfixturevalue(name)
+    n, limit = 16, env.ctx.action_limit
+    state = jax.vmap(env.reset)(jax.random.split(jax.random.PRNGKey(0), n))
+
+    def step(state, key):
+        action = limit * jnp.sign(jax.random.normal(key, (n, env.action_size)))
+        state = jax.vmap(env.step)(state, action)
+        return state, jnp.abs(state.data.qvel).max()
+
+    _, peak = jax.jit(lambda s: jax.lax.scan(step, s, jax.random.split(jax.random.PRNGKey(1), 300)))(state)
+    assert np.isfinite(peak).all() and float(peak.max()) < 500.0, float(peak.max())
 
 
 def test_bad_isaac_config_is_a_clear_error():

@@ -31,7 +31,12 @@ JOINT_DAMPING = 0.1
 FOOT = 0.785398
 START_JOINTS = {"hip_1": 0.0, "ankle_1": FOOT, "hip_2": 0.0, "ankle_2": -FOOT,
                 "hip_3": 0.0, "ankle_3": -FOOT, "hip_4": 0.0, "ankle_4": FOOT}
-ISAAC_SOLVER = {"solver": "newton", "iterations": 1, "ls_iterations": 4, "eulerdamp": False}
+# Brax's MJX solver settings, but RK4: nv_ant's light legs (0.04 kg, armature 0.01) under the 30 N·m
+# effort limit diverge with MuJoCo's semi-implicit Euler at Isaac's 1/120 s (|qvel| ~1e12 within
+# ~100 steps of saturated actions, in MJX and in MuJoCo C alike; 4 substeps or 4 solver iterations
+# do not cure it), which corrupted the first GPU runs. PhysX's TGS solver is stable there; RK4 at the
+# same timestep keeps the legs bounded, for ~4x the physics cost (docs/isaac_port.md).
+ISAAC_SOLVER = {"solver": "newton", "iterations": 1, "ls_iterations": 4, "eulerdamp": False, "integrator": "rk4"}
 
 
 def apply_nv_ant_joints(model: mujoco.MjModel) -> None:

@@ -1,5 +1,8 @@
 """trileg: a three-legged walker (joshua/envs/assets/trileg.xml) with the Isaac ant's locomotion
-terms, torques and timing, so both robots train under the same rewards and PPO settings.
+terms, torques and timing, so both robots train under the same rewards and PPO settings. Its joints carry the armature
+(0.1) and damping (0.5) of geared motors, which keeps MuJoCo's Euler step stable at 1/120 s under
+saturated torques (the Isaac ant's 0.01 / 0.1 is not: conf/task/isaac_ant.yaml uses RK4), so it
+steps with Brax's MJX solver settings at a quarter of RK4's cost.
 
 Start pose: torso at 0.5 m, hips 0, knees 45° (the shin 45° below the horizontal, as the ant's
 feet), so the feet start 2 cm above the ground and the robot settles onto its three feet.
@@ -14,7 +17,7 @@ import mujoco
 
 from joshua.envs.context import TaskContext
 from joshua.envs.tasks import TaskSpec, register_task
-from joshua.envs.tasks.isaac_ant import ISAAC_SOLVER
+from joshua.envs.tasks.ant import BRAX_MJX_SOLVER
 from joshua.envs.tasks.locomotion import build_locomotion_context
 
 TRILEG_MJCF = "joshua/envs/assets/trileg.xml"
@@ -27,5 +30,5 @@ def build_trileg_context(model: mujoco.MjModel, params: dict[str, Any], dt: floa
 
 
 SPEC = register_task(
-    TaskSpec(name="trileg", default_mjcf=TRILEG_MJCF, build_context=build_trileg_context, default_solver=ISAAC_SOLVER)
+    TaskSpec(name="trileg", default_mjcf=TRILEG_MJCF, build_context=build_trileg_context, default_solver=BRAX_MJX_SOLVER)
 )
