@@ -6,7 +6,7 @@ model (gears, effort limit, timestep, start pose). An episode that falls below t
 height scores its distance minus 5 m. A closed-loop PPO policy sees far more than a clock, so a
 gait found here is a lower bound on what training can reach (docs/isaac_port.md).
 
-    python bench/trileg_gait.py --seconds 200
+    python bench/trileg_gait.py --seconds 200 [overrides ...]
 """
 
 from __future__ import annotations
@@ -48,8 +48,9 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--seconds", type=float, default=200.0, help="search budget")
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("overrides", nargs="*", help="config overrides, e.g. ai.training.task.mjcf=my_trileg.xml")
     args = parser.parse_args(argv)
-    task = compose_system_config("train", ["task=trileg"]).ai.training.task
+    task = compose_system_config("train", ["task=trileg", *args.overrides]).ai.training.task
     env = make_env(task)
     model, limit = env.mj_model, float(env.ctx.action_limit)
     min_z = float(next(t for t in task.terminations if t.name == "fallen").params["min_z"])

@@ -9,13 +9,13 @@
      hip pitch −5°…60°, knee 40°…110°: like the ant's ankle stops, the lower stops carry the robot
      unpowered (it settles at a 0.38 m torso height, above the 0.31 m termination), and the upper
      ones let stance legs push the torso up while the swing leg folds to its stop. Joint armature 0.1
-     and damping 0.5, the reflected inertia and friction of small geared motors: with the Isaac ant's
-     0.01 / 0.1 these light legs diverge under MuJoCo's Euler step at 1/120 s when torques saturate. -->
+     (the reflected rotor inertia of small geared motors; damping 0.1 as the Isaac ant's): with the
+     Isaac ant's armature 0.01 these light legs diverge under MuJoCo's Euler step at 1/120 s when torques saturate. -->
 <mujoco model="trileg">
   <compiler angle="degree" inertiafromgeom="true"/>
   <option timestep="0.008333333333333333"/>
   <default>
-    <joint armature="0.1" damping="0.5" limited="true"/>
+    <joint armature="0.1" damping="0.1" limited="true"/>
     <geom contype="0" conaffinity="0" condim="3" density="5.0" friction="1 0.5 0.5" rgba="0.3 0.45 0.7 1"/>
     <motor ctrllimited="true" ctrlrange="-4 4" gear="7.5"/>
   </default>

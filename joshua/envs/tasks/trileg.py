@@ -1,7 +1,8 @@
 """trileg: a three-legged walker (joshua/envs/assets/trileg.xml) with the Isaac ant's locomotion
 terms, torques and timing, so both robots train under the same rewards and PPO settings. Its joints carry the armature
-(0.1) and damping (0.5) of geared motors, which keeps MuJoCo's Euler step stable at 1/120 s under
-saturated torques (the Isaac ant's 0.01 / 0.1 is not: conf/task/isaac_ant.yaml uses RK4), so it
+of small geared motors (0.1; damping 0.1 as the Isaac ant's), which keeps MuJoCo's Euler step stable
+at 1/120 s under saturated torques (the Isaac ant's armature 0.01 is not: conf/task/isaac_ant.yaml
+uses RK4; 0.05 still diverges), so it
 steps with Brax's MJX solver settings at a quarter of RK4's cost.
 
 Start pose: torso at 0.5 m, hips 0, knees 45° (the shin 45° below the horizontal, as the ant's
