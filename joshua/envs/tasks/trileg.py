@@ -1,9 +1,10 @@
 """trileg: a three-legged walker (joshua/envs/assets/trileg.xml) with the Isaac ant's locomotion
-terms, torques and timing, so both robots train under the same rewards and PPO settings. Its joints carry the armature
-of small geared motors (0.1; damping 0.1 as the Isaac ant's), which keeps MuJoCo's Euler step stable
-at 1/120 s under saturated torques (the Isaac ant's armature 0.01 is not: conf/task/isaac_ant.yaml
-uses RK4; 0.05 still diverges), so it
-steps with Brax's MJX solver settings at a quarter of RK4's cost.
+terms, torques and timing, so both robots train under the same rewards and PPO settings.
+
+Its joints carry the armature of small geared motors (0.1; damping 0.1 as the Isaac ant's). That
+keeps MuJoCo's Euler step stable at 1/120 s under saturated torques; the Isaac ant's armature 0.01
+is not (conf/task/isaac_ant.yaml uses RK4), and 0.05 still diverges. So the trileg steps with
+Brax's MJX solver settings, at a quarter of RK4's cost.
 
 Start pose: torso at 0.5 m, hips 0, knees 45° (the shin 45° below the horizontal, as the ant's
 feet), so the feet start 2 cm above the ground and the robot settles onto its three feet.
