@@ -52,6 +52,16 @@ CONES = {"pyramidal": mujoco.mjtCone.mjCONE_PYRAMIDAL, "elliptic": mujoco.mjtCon
 SOLVER_KEYS = ("solver", "iterations", "ls_iterations", "integrator", "eulerdamp", "cone", "impratio",
                "contact", "contact_pairs", "max_contact_points", "max_geom_pairs")
 AUTO_RESETS = ("fresh", "cached")
+# A joint or root speed (rad/s, m/s) no robot here reaches: beyond it the integrator has blown up.
+DIVERGED_SPEED = 1.0e3
+
+
+def physics_diverged(data: mjx.Data) -> jax.Array:
+    """NaN/inf state or a runaway velocity. Such an episode ends with no reward for the step, so one
+    blown-up env cannot swamp the batch's returns and advantages (it happened with Euler on the
+    Isaac ant: returns of -2e10); `metrics["diverged"]` counts these endings."""
+    finite = jnp.all(jnp.isfinite(data.qpos)) & jnp.all(jnp.isfinite(data.qvel))
+    return ~finite | (jnp.max(jnp.abs(data.qvel)) > DIVERGED_SPEED)
 
 
 def resolve_mjcf(path: str) -> Path:
@@ -239,7 +249,7 @@ class MjxEnv:
                                  unroll=self.unroll_substeps)
         info = {**state.info, "step": state.info["step"] + 1, "last_action": action}
         view = StepView(data, data0, action, info)
-        diverged = ~(jnp.all(jnp.isfinite(data.qpos)) & jnp.all(jnp.isfinite(data.qvel)))
+        diverged = physics_diverged(data)
         terminated = diverged
         for t in self.terminations:
             terminated = terminated | t(ctx, view)
@@ -258,7 +268,7 @@ class MjxEnv:
         truncation = (timed_out & ~terminated).astype(jnp.float32)
         info["episode_return"] = info["episode_return"] + reward
         metrics = {**parts, "episode_return": info["episode_return"],
-                   "episode_length": info["step"].astype(jnp.float32)}
+                   "episode_length": info["step"].astype(jnp.float32), "diverged": diverged.astype(jnp.float32)}
         if self.spec.success is not None:
             metrics["success"] = self.spec.success(ctx, data, info).astype(jnp.float32)
         obs = self._observe(data, info)
@@ -307,7 +317,7 @@ class MjxEnv:
 
     def _zero_metrics(self) -> dict[str, jax.Array]:
         metrics = {key: jnp.zeros(()) for key in self.reward_keys}
-        metrics.update(episode_return=jnp.zeros(()), episode_length=jnp.zeros(()))
+        metrics.update(episode_return=jnp.zeros(()), episode_length=jnp.zeros(()), diverged=jnp.zeros(()))
         if self.spec.success is not None:
             metrics["success"] = jnp.zeros(())
         return metrics

@@ -243,6 +243,24 @@ def test_saturated_torques_stay_bounded(name, request):
     assert np.isfinite(peak).all() and float(peak.max()) < 500.0, float(peak.max())
 
 
+def test_a_blown_up_env_ends_its_episode_unrewarded():
+    """Euler on the Isaac ant's joints blows up under saturated torques (the test above): the env
+    core ends those episodes, zeroes their step reward and counts them, so returns stay sane."""
+    env = make_env(_task(["task=isaac_ant", "ai.training.task.solver.integrator=euler"]))
+    n, limit = 16, env.ctx.action_limit
+    state = jax.vmap(env.reset)(jax.random.split(jax.random.PRNGKey(0), n))
+
+    def step(state, key):
+        state = jax.vmap(env.step)(state, limit * jnp.sign(jax.random.normal(key, (n, env.action_size))))
+        return state, (state.metrics["diverged"], state.reward, jnp.abs(state.data.qvel).max())
+
+    _, (diverged, reward, speed) = jax.jit(
+        lambda s: jax.lax.scan(step, s, jax.random.split(jax.random.PRNGKey(1), 300)))(state)
+    assert float(diverged.sum()) > 0                       # blow-ups happened and were caught
+    assert float(jnp.abs(reward).max()) < 1e4              # no -1e10 step rewards
+    assert float(speed.max()) <= 1e3                       # every blown-up env restarted
+
+
 def test_bad_isaac_config_is_a_clear_error():
     with pytest.raises(ConfigError, match=r"params.observation_size: 37 expected, the task gives 36"):
         make_env(_task(["task=isaac_ant", "ai.training.task.params.observation_size=37"]))
