@@ -192,11 +192,13 @@ def train_run(name: str, args: argparse.Namespace, out: Path) -> dict[str, Any]:
                       "episode_return": h["episode_return"] if ended else float("nan"),
                       "forward_speed": forward_speed_metric(env, h),
                       "episode_length": h["episode_length"] if ended else float("nan"),
+                      "diverged": h.get("diverged", 0.0) if ended else 0.0,   # share of endings that blew up
                       "learning_rate": h.get("learning_rate", float("nan"))})
     summary = {"task": task_name, "backend": backend, "env_steps": result.env_steps, "sps": result.sps,
                "final_return": next((p["episode_return"] for p in reversed(curve) if np.isfinite(p["episode_return"])),
                                     float("nan")),
                "final_forward_speed": curve[-1]["forward_speed"] if curve else float("nan"),
+               "diverged_max": max((p["diverged"] for p in curve), default=0.0),
                "checkpoint": result.checkpoint, "videos": result.videos, "curve": curve,
                "num_envs": int(config.ai.training.ppo.num_envs)}
     if result.checkpoint:
