@@ -37,6 +37,7 @@ from joshua.envs import terms as term_registry
 from joshua.envs.context import StepView, TaskContext
 from joshua.envs.tasks import get_task
 from joshua.envs.terms.observations import NEEDS_FORWARD
+from joshua.envs.terms.terminations import state_nonfinite
 from joshua.proto import joshua_pb2
 
 log = logging.getLogger(__name__)
@@ -60,8 +61,7 @@ def physics_diverged(data: mjx.Data) -> jax.Array:
     """NaN/inf state or a runaway velocity. Such an episode ends with no reward for the step, so one
     blown-up env cannot swamp the batch's returns and advantages (it happened with Euler on the
     Isaac ant: returns of -2e10); `metrics["diverged"]` counts these endings."""
-    finite = jnp.all(jnp.isfinite(data.qpos)) & jnp.all(jnp.isfinite(data.qvel))
-    return ~finite | (jnp.max(jnp.abs(data.qvel)) > DIVERGED_SPEED)
+    return state_nonfinite(data) | (jnp.max(jnp.abs(data.qvel)) > DIVERGED_SPEED)
 
 
 def resolve_mjcf(path: str) -> Path:

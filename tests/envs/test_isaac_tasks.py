@@ -226,20 +226,23 @@ def test_trileg_asset_layout_and_passive_stand(trileg):
     assert 0.33 < d.qpos[2] < 0.45
 
 
+def _bang_bang(env, record, envs: int = 16, steps: int = 300):
+    """`record(state)` after each of `steps` vmapped steps of random ±effort-limit actions."""
+    limit = env.ctx.action_limit
+    state = jax.vmap(env.reset)(jax.random.split(jax.random.PRNGKey(0), envs))
+
+    def step(state, key):
+        state = jax.vmap(env.step)(state, limit * jnp.sign(jax.random.normal(key, (envs, env.action_size))))
+        return state, record(state)
+
+    return jax.jit(lambda s: jax.lax.scan(step, s, jax.random.split(jax.random.PRNGKey(1), steps))[1])(state)
+
+
 @pytest.mark.parametrize("name", ["ant", "trileg"])
 def test_saturated_torques_stay_bounded(name, request):
     """Bang-bang actions at the effort limit, 300 steps: with Euler and the Isaac ant's joints both
     robots diverged to |qvel| ~1e12 (the reason for isaac_ant's RK4 and the trileg's armature)."""
-    env = request.getfixturevalue(name)
-    n, limit = 16, env.ctx.action_limit
-    state = jax.vmap(env.reset)(jax.random.split(jax.random.PRNGKey(0), n))
-
-    def step(state, key):
-        action = limit * jnp.sign(jax.random.normal(key, (n, env.action_size)))
-        state = jax.vmap(env.step)(state, action)
-        return state, jnp.abs(state.data.qvel).max()
-
-    _, peak = jax.jit(lambda s: jax.lax.scan(step, s, jax.random.split(jax.random.PRNGKey(1), 300)))(state)
+    peak = _bang_bang(request.getfixturevalue(name), lambda s: jnp.abs(s.data.qvel).max())
     assert np.isfinite(peak).all() and float(peak.max()) < 500.0, float(peak.max())
 
 
@@ -247,15 +250,8 @@ def test_a_blown_up_env_ends_its_episode_unrewarded():
     """Euler on the Isaac ant's joints blows up under saturated torques (the test above): the env
     core ends those episodes, zeroes their step reward and counts them, so returns stay sane."""
     env = make_env(_task(["task=isaac_ant", "ai.training.task.solver.integrator=euler"]))
-    n, limit = 16, env.ctx.action_limit
-    state = jax.vmap(env.reset)(jax.random.split(jax.random.PRNGKey(0), n))
-
-    def step(state, key):
-        state = jax.vmap(env.step)(state, limit * jnp.sign(jax.random.normal(key, (n, env.action_size))))
-        return state, (state.metrics["diverged"], state.reward, jnp.abs(state.data.qvel).max())
-
-    _, (diverged, reward, speed) = jax.jit(
-        lambda s: jax.lax.scan(step, s, jax.random.split(jax.random.PRNGKey(1), 300)))(state)
+    diverged, reward, speed = _bang_bang(
+        env, lambda s: (s.metrics["diverged"], s.reward, jnp.abs(s.data.qvel).max()))
     assert float(diverged.sum()) > 0                       # blow-ups happened and were caught
     assert float(jnp.abs(reward).max()) < 1e4              # no -1e10 step rewards
     assert float(speed.max()) <= 1e3                       # every blown-up env restarted

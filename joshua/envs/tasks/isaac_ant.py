@@ -19,7 +19,7 @@ import mujoco
 
 from joshua.envs.context import TaskContext
 from joshua.envs.tasks import TaskSpec, register_task
-from joshua.envs.tasks.ant import ANT_MJCF
+from joshua.envs.tasks.ant import ANT_MJCF, BRAX_MJX_SOLVER
 from joshua.envs.tasks.locomotion import build_locomotion_context
 
 # IsaacGymEnvs assets/mjcf/nv_ant.xml
@@ -36,7 +36,7 @@ START_JOINTS = {"hip_1": 0.0, "ankle_1": FOOT, "hip_2": 0.0, "ankle_2": -FOOT,
 # ~100 steps of saturated actions, in MJX and in MuJoCo C alike; 4 substeps or 4 solver iterations
 # do not cure it), which corrupted the first GPU runs. PhysX's TGS solver is stable there; RK4 at the
 # same timestep keeps the legs bounded, for ~4x the physics cost (docs/isaac_port.md).
-ISAAC_SOLVER = {"solver": "newton", "iterations": 1, "ls_iterations": 4, "eulerdamp": False, "integrator": "rk4"}
+ISAAC_SOLVER = {**BRAX_MJX_SOLVER, "integrator": "rk4"}
 
 
 def apply_nv_ant_joints(model: mujoco.MjModel) -> None:

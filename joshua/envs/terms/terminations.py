@@ -7,6 +7,7 @@ from collections.abc import Sequence
 
 import jax
 import jax.numpy as jnp
+from mujoco import mjx
 
 from joshua.envs.context import StepView, TaskContext
 from joshua.envs.terms import register
@@ -56,7 +57,12 @@ def self_collision(ctx: TaskContext, step: StepView, min_dist: float = 0.0) -> j
     return jnp.any(both & (contact.dist < -min_dist))
 
 
+def state_nonfinite(data: mjx.Data) -> jax.Array:
+    """NaN/inf in qpos or qvel (the env core's divergence guard builds on it)."""
+    return ~(jnp.all(jnp.isfinite(data.qpos)) & jnp.all(jnp.isfinite(data.qvel)))
+
+
 @register("terminations")
 def nonfinite(ctx: TaskContext, step: StepView) -> jax.Array:
     """The simulation diverged (NaN/inf state)."""
-    return ~(jnp.all(jnp.isfinite(step.data.qpos)) & jnp.all(jnp.isfinite(step.data.qvel)))
+    return state_nonfinite(step.data)
