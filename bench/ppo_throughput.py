@@ -84,7 +84,6 @@ def device_name() -> str:
 def stepping_rate(step_fn, state, action_size: int, num_envs: int, steps: int, reps: int) -> float:
     """Env steps/s of `lax.scan` over `steps` vmapped steps with uniform random actions."""
 
-    @jax.jit
     def run(state, key):
         def one(carry, k):
             s = carry
@@ -94,6 +93,12 @@ def stepping_rate(step_fn, state, action_size: int, num_envs: int, steps: int, r
         state, _ = jax.lax.scan(one, state, jax.random.split(key, steps))
         return state
 
+    return timed_rate(run, state, num_envs * steps, reps)
+
+
+def timed_rate(run, state, env_steps: int, reps: int) -> float:
+    """Env steps/s of the jitted `run(state, key) -> state`, which makes `env_steps` env steps."""
+    run = jax.jit(run)
     # Two warm-up calls: the first state (from reset) may differ in weak types from a stepped
     # one, which retraces once; neither compile is timed.
     for k in (0, 1):
@@ -103,7 +108,22 @@ def stepping_rate(step_fn, state, action_size: int, num_envs: int, steps: int, r
         t = time.perf_counter()
         state = jax.block_until_ready(run(state, jax.random.PRNGKey(2 + r)))
         times.append(time.perf_counter() - t)
-    return num_envs * steps / statistics.median(times)
+    return env_steps / statistics.median(times)
+
+
+def acting_rate(env, num_envs: int, steps: int, reps: int) -> float:
+    """Env steps/s of PPO's own rollout (`collect`: normaliser, policy, sampling, env step) with
+    initial parameters and no learning: what separates the ceiling from training is then split
+    into acting and learning (GAE + the epochs of Adam steps)."""
+    from joshua.train.ppo.rollout import collect
+    from joshua.train.ppo.update import PPOSettings, init_train_state
+
+    cfg = PPOSettings(num_envs=num_envs, activation=SHARED["activation"])
+    ts = init_train_state(env, cfg, 0)
+    apply_fn = cfg.network(env.action_size).apply
+    state = jax.jit(jax.vmap(env.reset))(jax.random.split(jax.random.PRNGKey(0), num_envs))
+    return timed_rate(lambda s, k: collect(env, apply_fn, ts.params, ts.normalizer, s, k, steps)[0],
+                      state, num_envs * steps, reps)
 
 
 def ceiling(num_envs: int, steps: int, reps: int, unroll_check: bool) -> dict[str, float]:
@@ -122,6 +142,8 @@ def ceiling(num_envs: int, steps: int, reps: int, unroll_check: bool) -> dict[st
     rolled = out["ours_env_steps_per_s_unroll_false"]
     out["unroll_substeps"] = out.get("ours_env_steps_per_s_unroll_true", 0.0) > rolled
     out["ours_env_steps_per_s"] = max(out.get("ours_env_steps_per_s_unroll_true", 0.0), rolled)
+    task = compose_system_config("train", ["task=ant", f"+ai.training.task.solver.unroll_substeps={out['unroll_substeps']}"])
+    out["ours_acting_env_steps_per_s"] = acting_rate(make_env(task.ai.training.task), num_envs, steps, reps)
     try:
         from brax import envs
 
@@ -219,8 +241,8 @@ def run_brax(num_timesteps: int, num_evals: int, budget_s: float, num_envs: int,
         history.append(row)
         log.info("brax %d steps: eval %.1f sps %.0f", step, row.get("eval/episode_reward", float("nan")),
                  row.get("training/sps", float("nan")))
-        if on_progress is not None:
-            on_progress({"history": history, "partial": True})
+        if on_progress is not None:  # a call cut short keeps Brax's speed so far
+            on_progress({"history": history, "partial": True, **brax_speed(history)})
         if time.perf_counter() - t0 > budget_s:
             raise _Budget
 
@@ -255,13 +277,17 @@ def run_brax(num_timesteps: int, num_evals: int, budget_s: float, num_envs: int,
         )
     except _Budget:
         stopped = True
+    return {"history": history, "stopped_by_budget": stopped, **brax_speed(history),
+            "env_steps": history[-1]["env_steps"] if history else 0}
+
+
+def brax_speed(history: list[dict[str, float]]) -> dict[str, Any]:
+    """Brax's training windows (`training/sps`), their median and fastest after the first."""
     sps = [h["training/sps"] for h in history if "training/sps" in h]
     steady = sps[1:] or sps  # Brax's first epoch includes its compile, as our first window does
-    return {"history": history, "stopped_by_budget": stopped,
-            "train_sps_windows": sps,
+    return {"train_sps_windows": sps,
             "train_sps_median": statistics.median(steady) if steady else float("nan"),
-            "train_sps_max": max(steady) if steady else float("nan"),
-            "env_steps": history[-1]["env_steps"] if history else 0}
+            "train_sps_max": max(steady) if steady else float("nan")}
 
 
 # ---------------------------------------------------------------------------------------------
@@ -511,6 +537,8 @@ def summarize(r: dict[str, Any]) -> dict[str, Any]:
         s["speed_ratio_ours_over_brax_best"] = o_sps / brax["train_sps_max"]
     if o_sps and ceil:
         s["ours_fraction_of_ceiling"] = o_sps / ceil
+    if acting := r.get("ceiling", {}).get("ours_acting_env_steps_per_s"):
+        s["ours_acting_sps"] = acting   # rollout with the policy, no learning
     oe = [h for h in ours.get("history", []) if "eval/episode_return" in h]
     be = [h for h in brax.get("history", []) if "eval/episode_reward" in h]
     if oe:

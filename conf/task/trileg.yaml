@@ -9,8 +9,8 @@ control_dt: 0.016666666666666666
 physics_substeps: 2
 episode_length: 900
 auto_reset: cached
-# Euler suffices: the trileg's joint armature 0.1 keeps it stable at 1/120 s (the Isaac ant needs RK4)
-solver: {solver: newton, iterations: 1, ls_iterations: 4, eulerdamp: false, integrator: euler}
+# RK4 as the Isaac ant: under Euler, trained policies drove up to 6 % of episodes to blow-ups (trileg.py)
+solver: {solver: newton, iterations: 1, ls_iterations: 4, eulerdamp: false, integrator: rk4}
 params: {joint_gear: 15.0, action_scale: 0.5, effort_limit: 30.0, start_height: 0.5, target: [1000.0, 0.0, 0.0],
          observation_size: 39, action_size: 9}
 observations:

@@ -64,6 +64,17 @@ def physics_diverged(data: mjx.Data) -> jax.Array:
     return state_nonfinite(data) | (jnp.max(jnp.abs(data.qvel)) > DIVERGED_SPEED)
 
 
+def unroll_choice(value: Any) -> bool:
+    """`solver.unroll_substeps`, not a MuJoCo option: unroll the physics substep loop in the compiled
+    step. "auto" (default) unrolls on GPU only: measured on the ant, +7 % env-steps/s on an H100
+    (docs/bench_ppo.md) but −30 % on 2 CPU cores, where it also compiles ~1.7× longer."""
+    if value == "auto":
+        return jax.default_backend() == "gpu"
+    if not isinstance(value, bool):
+        raise ConfigError(f"task.solver.unroll_substeps: {value!r}; allowed: true, false, auto")
+    return value
+
+
 def resolve_mjcf(path: str) -> Path:
     """`pkg:rel/path` (a file inside an installed package, e.g. brax:envs/assets/ant.xml), an
     absolute path, or a path relative to the working directory or the repository root."""
@@ -150,9 +161,7 @@ class MjxEnv:
         self.spec = get_task(task.name)
         solver = dict(self.spec.default_solver or {})
         solver.update(_struct(task, "solver"))
-        # Not a MuJoCo option: unroll the physics substep loop in the compiled step (more fusion,
-        # no per-substep loop overhead on GPU; longer compiles).
-        self.unroll_substeps = bool(solver.pop("unroll_substeps", False))
+        self.unroll_substeps = unroll_choice(solver.pop("unroll_substeps", "auto"))
         self.substeps = int(task.physics_substeps or 1)
         control_dt = float(task.control_dt or 0.0)
         timestep = control_dt / self.substeps if control_dt else None

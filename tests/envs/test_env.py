@@ -10,7 +10,7 @@ import pytest
 from joshua.config.compose import compose_system_config
 from joshua.config.errors import ConfigError
 from joshua.envs import make_env
-from joshua.envs.core import load_model
+from joshua.envs.core import load_model, unroll_choice
 
 
 def _ant(auto_reset: str, length: int = 3):
@@ -70,3 +70,23 @@ def test_solver_settings_and_errors():
         load_model("does/not/exist.xml", {}, None)
     arm = load_model("joshua/envs/assets/sim_arm.xml", {"contact_pairs": ["object_table"]}, None)
     assert arm.npair == 1
+
+
+@pytest.mark.slow
+def test_unrolled_substeps_step_the_same_physics():
+    """`solver.unroll_substeps` changes how the loop compiles, not what it computes; "auto" rolls it
+    on the CPU (unrolled is slower there) and any other value is a clear error."""
+    assert unroll_choice("auto") is (jax.default_backend() == "gpu") and unroll_choice(True) is True
+    with pytest.raises(ConfigError, match="unroll_substeps: 'yes'; allowed: true, false, auto"):
+        unroll_choice("yes")
+    finals = []
+    for unroll in (False, True):
+        task = compose_system_config("train", ["task=ant", f"+ai.training.task.solver.unroll_substeps={unroll}"])
+        env = make_env(task.ai.training.task)
+        assert env.unroll_substeps is unroll
+        state = jax.vmap(env.reset)(jax.random.split(jax.random.PRNGKey(0), 2))
+        step = jax.jit(jax.vmap(env.step))
+        for _ in range(3):
+            state = step(state, jnp.full((2, 8), 0.5))
+        finals.append(np.asarray(state.obs))
+    np.testing.assert_allclose(finals[0], finals[1], atol=1e-4)

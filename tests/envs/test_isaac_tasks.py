@@ -209,8 +209,8 @@ def test_trileg_asset_layout_and_passive_stand(trileg):
     assert [t["size"] for t in trileg.observation_layout] == [1, 3, 3, 1, 1, 1, 1, 1, 9, 9, 9]
     assert trileg.ctx.joint_names == [f"{j}_{i}" for i in (1, 2, 3) for j in ("hip_yaw", "hip_pitch", "knee")]
     np.testing.assert_allclose(m.actuator_gear[:, 0], 7.5)
-    np.testing.assert_allclose(m.dof_armature[trileg.ctx.joint_qvel], 0.1)   # geared motors (stable Euler)
-    assert m.opt.integrator == mujoco.mjtIntegrator.mjINT_EULER
+    np.testing.assert_allclose(m.dof_armature[trileg.ctx.joint_qvel], 0.1)   # geared motors
+    assert m.opt.integrator == mujoco.mjtIntegrator.mjINT_RK4      # trained policies broke Euler
     assert 0.7 < float(m.body_subtreemass[1]) < 0.8                  # 0.76 kg
     d = mujoco.MjData(m)
     d.qpos[:] = trileg.ctx.init_qpos
@@ -241,7 +241,7 @@ def _bang_bang(env, record, envs: int = 16, steps: int = 300):
 @pytest.mark.parametrize("name", ["ant", "trileg"])
 def test_saturated_torques_stay_bounded(name, request):
     """Bang-bang actions at the effort limit, 300 steps: with Euler and the Isaac ant's joints both
-    robots diverged to |qvel| ~1e12 (the reason for isaac_ant's RK4 and the trileg's armature)."""
+    robots diverged to |qvel| ~1e12 (the reason for RK4 and the trileg's armature)."""
     peak = _bang_bang(request.getfixturevalue(name), lambda s: jnp.abs(s.data.qvel).max())
     assert np.isfinite(peak).all() and float(peak.max()) < 500.0, float(peak.max())
 

@@ -10,7 +10,8 @@
      unpowered (it settles at a 0.38 m torso height, above the 0.31 m termination), and the upper
      ones let stance legs push the torso up while the swing leg folds to its stop. Joint armature 0.1
      (the reflected rotor inertia of small geared motors; damping 0.1 as the Isaac ant's): with the
-     Isaac ant's armature 0.01 these light legs diverge under MuJoCo's Euler step at 1/120 s when torques saturate. -->
+     Isaac ant's armature 0.01 these light legs diverge under MuJoCo's Euler step at 1/120 s when torques
+     saturate. The task steps with RK4 (joshua/envs/tasks/trileg.py). -->
 <mujoco model="trileg">
   <compiler angle="degree" inertiafromgeom="true"/>
   <option timestep="0.008333333333333333"/>

@@ -1,10 +1,10 @@
 """trileg: a three-legged walker (joshua/envs/assets/trileg.xml) with the Isaac ant's locomotion
 terms, torques and timing, so both robots train under the same rewards and PPO settings.
 
-Its joints carry the armature of small geared motors (0.1; damping 0.1 as the Isaac ant's). That
-keeps MuJoCo's Euler step stable at 1/120 s under saturated torques; the Isaac ant's armature 0.01
-is not (conf/task/isaac_ant.yaml uses RK4), and 0.05 still diverges. So the trileg steps with
-Brax's MJX solver settings, at a quarter of RK4's cost.
+Its joints carry the armature of small geared motors (0.1; damping 0.1 as the Isaac ant's), and it
+steps with the Isaac ant's RK4 settings. Armature 0.1 keeps Euler bounded under random saturated
+torques, but trained policies found its edge: on the GPU (2026-12-12, session 6) up to 6 % of
+Euler episode endings were blow-ups once the policy ran at 10+ m/s; isaac_ant on RK4 had none.
 
 Start pose: torso at 0.5 m, hips 0, knees 45° (the shin 45° below the horizontal, as the ant's
 feet), so the feet start 2 cm above the ground and the robot settles onto its three feet.
@@ -19,7 +19,7 @@ import mujoco
 
 from joshua.envs.context import TaskContext
 from joshua.envs.tasks import TaskSpec, register_task
-from joshua.envs.tasks.ant import BRAX_MJX_SOLVER
+from joshua.envs.tasks.isaac_ant import ISAAC_SOLVER
 from joshua.envs.tasks.locomotion import build_locomotion_context
 
 TRILEG_MJCF = "joshua/envs/assets/trileg.xml"
@@ -32,5 +32,5 @@ def build_trileg_context(model: mujoco.MjModel, params: dict[str, Any], dt: floa
 
 
 SPEC = register_task(
-    TaskSpec(name="trileg", default_mjcf=TRILEG_MJCF, build_context=build_trileg_context, default_solver=BRAX_MJX_SOLVER)
+    TaskSpec(name="trileg", default_mjcf=TRILEG_MJCF, build_context=build_trileg_context, default_solver=ISAAC_SOLVER)
 )
