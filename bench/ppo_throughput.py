@@ -127,23 +127,25 @@ def acting_rate(env, num_envs: int, steps: int, reps: int) -> float:
 
 
 def ceiling(num_envs: int, steps: int, reps: int, unroll_check: bool) -> dict[str, float]:
-    """Raw stepping of our ant env (substep loop rolled and unrolled), of Brax's bare ant env and of
-    Brax's ant as its PPO steps it (with its auto-reset and episode wrappers)."""
+    """Raw stepping of our ant env (substep loop rolled and unrolled, or its default form), PPO's
+    acting with the faster form, Brax's bare ant env, and Brax's ant as its PPO steps it (with its
+    auto-reset and episode wrappers)."""
     from joshua.config.compose import compose_system_config
     from joshua.envs import make_env
 
     out: dict[str, Any] = {}
-    for unroll in (False, True) if unroll_check else (False,):
-        task = compose_system_config("train", ["task=ant", f"+ai.training.task.solver.unroll_substeps={unroll}"])
+    rates, envs_by_form = {}, {}
+    # both substep-loop forms with --unroll-check, else the task's default form (`auto`)
+    for form in (False, True) if unroll_check else ("auto",):
+        task = compose_system_config("train", ["task=ant", f"+ai.training.task.solver.unroll_substeps={form}"])
         env = make_env(task.ai.training.task)
         state = jax.jit(jax.vmap(env.reset))(jax.random.split(jax.random.PRNGKey(0), num_envs))
-        rate = stepping_rate(jax.vmap(env.step), state, env.action_size, num_envs, steps, reps)
-        out[f"ours_env_steps_per_s_unroll_{str(unroll).lower()}"] = rate
-    rolled = out["ours_env_steps_per_s_unroll_false"]
-    out["unroll_substeps"] = out.get("ours_env_steps_per_s_unroll_true", 0.0) > rolled
-    out["ours_env_steps_per_s"] = max(out.get("ours_env_steps_per_s_unroll_true", 0.0), rolled)
-    task = compose_system_config("train", ["task=ant", f"+ai.training.task.solver.unroll_substeps={out['unroll_substeps']}"])
-    out["ours_acting_env_steps_per_s"] = acting_rate(make_env(task.ai.training.task), num_envs, steps, reps)
+        rates[env.unroll_substeps] = stepping_rate(jax.vmap(env.step), state, env.action_size, num_envs, steps, reps)
+        envs_by_form[env.unroll_substeps] = env
+        out[f"ours_env_steps_per_s_unroll_{str(env.unroll_substeps).lower()}"] = rates[env.unroll_substeps]
+    out["unroll_substeps"] = max(rates, key=rates.get)
+    out["ours_env_steps_per_s"] = rates[out["unroll_substeps"]]
+    out["ours_acting_env_steps_per_s"] = acting_rate(envs_by_form[out["unroll_substeps"]], num_envs, steps, reps)
     try:
         from brax import envs
 
@@ -448,8 +450,9 @@ def main(argv: list[str] | None = None) -> int:
     log_interval = max(1, round(args.ant_steps / per_update / (args.evals - 1)))  # evals as Brax's num_evals
     if smoke:
         log_interval = 1
-    # the substep loop form the ceiling measured faster (same physics either way), for every run of ours
-    unroll_best = bool(results.get("ceiling", {}).get("unroll_substeps", False))
+    # the substep-loop form the ceiling measured fastest (same physics either way) for every run of
+    # ours; the task's default (auto) when the ceiling is skipped
+    unroll_best = results.get("ceiling", {}).get("unroll_substeps", "auto")
     for spec in filter(None, args.variants.split(";")):
         name, _, extra = spec.partition("=")
         log.info("(b') ours, ant, variant %s: %s", name, extra)
