@@ -122,8 +122,7 @@ def evaluate_forward_speed(env, checkpoint: str, num_envs: int, seed: int = 0) -
     meta = ckpt.load_metadata(checkpoint)
     state = ckpt.load_state(checkpoint)
     net = meta["network"]
-    model = ActorCritic(env.action_size, tuple(net["hidden_sizes"]), net["activation"], net["shared_backbone"],
-                        net["init_log_std"])
+    model = ActorCritic.from_metadata(env.action_size, net)
     norm = Normalizer(*(jnp.asarray(state["normalizer"][k]) for k in ("mean", "var", "count")))
     params = state["params"]
     x_adr = env.ctx.root_qpos

@@ -54,8 +54,12 @@ class NumpyActorCritic:
             return [(np.asarray(scope[f"Dense_{i}"]["kernel"]), np.asarray(scope[f"Dense_{i}"]["bias"]))
                     for i in range(n)]
 
-        self.actor = layers(p["trunk" if self.shared else "actor"])
-        self.critic = self.actor if self.shared else layers(p["critic"])
+        if "trunks" in p:  # stacked trunks: [actor, critic] on the leading axis
+            stack = layers(p["trunks"])
+            self.actor, self.critic = ([(w[i], b[i]) for w, b in stack] for i in (0, 1))
+        else:
+            self.actor = layers(p["trunk" if self.shared else "actor"])
+            self.critic = self.actor if self.shared else layers(p["critic"])
         self.mean_head = (np.asarray(p["Dense_0"]["kernel"]), np.asarray(p["Dense_0"]["bias"]))
         self.value_head = (np.asarray(p["Dense_1"]["kernel"]), np.asarray(p["Dense_1"]["bias"]))
         # tanh_normal: the policy head holds [mean | raw scale]; the env gets tanh of the sample

@@ -71,17 +71,19 @@ def run_training(config: joshua_pb2.SystemConfig) -> TrainResult:
 
 def ppo_settings(ppo: joshua_pb2.PPOConfig):
     """PPOConfig → PPOSettings: zero numbers and empty lists take the defaults; booleans, ent_coef,
-    max_grad_norm, target_kl, init_log_std and eval_envs are taken as written."""
+    max_grad_norm, target_kl, init_log_std and eval_envs are taken as written; `optional` fields
+    when set."""
     from joshua.train.ppo.update import PPOSettings
 
     literal = {"anneal_lr", "clip_vloss", "norm_adv", "normalize_observations", "shared_backbone", "ent_coef",
-               "max_grad_norm", "target_kl", "init_log_std", "eval_envs"}
+               "max_grad_norm", "target_kl", "init_log_std", "eval_envs", "flat_params"}
     values = {}
     for f in fields(PPOSettings):
         value = getattr(ppo, f.name)
         if f.name == "hidden_sizes":
             value = tuple(int(v) for v in value)
-        if f.name in literal or value:
+        has_presence = ppo.DESCRIPTOR.fields_by_name[f.name].has_presence and f.name != "hidden_sizes"
+        if (ppo.HasField(f.name) if has_presence else (f.name in literal or value)):
             values[f.name] = value
     return PPOSettings(**values)
 
@@ -152,7 +154,7 @@ def train_mjx(config: joshua_pb2.SystemConfig, tracker) -> TrainResult:
         **env.metadata(),
         "network": {"hidden_sizes": list(cfg.hidden_sizes), "activation": cfg.activation,
                     "shared_backbone": cfg.shared_backbone, "init_log_std": cfg.init_log_std,
-                    "policy_distribution": cfg.policy_distribution},
+                    "policy_distribution": cfg.policy_distribution, "stacked_trunks": cfg.stacked_trunks},
         "ppo": {f.name: getattr(cfg, f.name) for f in fields(cfg)},
         "seed": int(tc.seed),
         "config": message_to_dict(config),

@@ -85,3 +85,23 @@ def test_normalizer_matches_numpy():
     np.testing.assert_allclose(norm.mean, both.mean(0), rtol=1e-4)
     np.testing.assert_allclose(norm.var, both.var(0), rtol=1e-3)
     assert np.abs(np.asarray(norm(jnp.asarray(both))).mean(0)).max() < 1e-3
+
+
+def test_stacked_trunks_compute_the_two_separate_mlps():
+    """The stacked layout is the separate actor and critic, slice for slice; the deployed numpy
+    forward reads either layout."""
+    from joshua.models.ppo_policy import NumpyActorCritic
+
+    separate, stacked = ActorCritic(3, (16, 8), "swish"), ActorCritic(3, (16, 8), "swish", stacked=True)
+    p_sep = separate.init(jax.random.PRNGKey(0), jnp.zeros((1, 5)))["params"]
+    p_stk = stacked.init(jax.random.PRNGKey(0), jnp.zeros((1, 5)))["params"]
+    assert p_stk["trunks"]["Dense_1"]["kernel"].shape == (2, 16, 8)
+    trunks = {f"Dense_{i}": jax.tree.map(lambda a, b: jnp.stack([a, b]), p_sep["actor"][f"Dense_{i}"],
+                                         p_sep["critic"][f"Dense_{i}"]) for i in (0, 1)}
+    as_stacked = {"params": {**{k: v for k, v in p_sep.items() if k not in ("actor", "critic")}, "trunks": trunks}}
+    obs = jax.random.normal(jax.random.PRNGKey(1), (4, 5))
+    for a, b in zip(separate.apply({"params": p_sep}, obs), stacked.apply(as_stacked, obs), strict=True):
+        np.testing.assert_allclose(a, b, rtol=1e-6, atol=1e-6)
+    numpy_net = NumpyActorCritic(jax.device_get(as_stacked), {"hidden_sizes": [16, 8], "activation": "swish"})
+    for a, b in zip(stacked.apply(as_stacked, obs), numpy_net(np.asarray(obs)), strict=True):
+        np.testing.assert_allclose(a, b, rtol=1e-5, atol=1e-5)

@@ -113,3 +113,23 @@ def test_bad_segment_lengths_name_the_field():
         PPOSettings(num_steps=8, segment_length=3)
     with pytest.raises(ValueError, match="norm_adv_batch"):
         PPOSettings(num_steps=8, segment_length=4, norm_adv_batch=True)
+
+
+def test_flat_parameters_give_the_same_update(reach_env):
+    """Carrying the parameters as one flat vector through the minibatch steps is a layout, not a
+    change of the update: two updates of 2 epochs × 2 minibatches land on the same parameters."""
+    base = dict(num_envs=8, num_steps=8, update_epochs=2, num_minibatches=2, hidden_sizes=(16, 16),
+                learning_rate=1e-2, gamma=0.97, ent_coef=0.01)
+    mesh = make_mesh(jax.devices()[:1])
+    params = []
+    for flat in (False, True):
+        cfg = PPOSettings(**base, flat_params=flat)
+        update = make_update(reach_env, cfg, mesh)
+        ts = replicate(init_train_state(reach_env, cfg, 0), mesh)
+        es = reset_envs(reach_env, jax.random.PRNGKey(3), cfg.num_envs, mesh)
+        for _ in range(2):
+            ts, es, _ = update(ts, es)
+        params.append(jax.device_get(ts.params))
+    assert jax.tree.structure(params[0]) == jax.tree.structure(params[1])
+    for a, b in zip(*map(jax.tree.leaves, params), strict=True):
+        np.testing.assert_allclose(np.asarray(b), np.asarray(a), rtol=1e-4, atol=1e-6)

@@ -52,7 +52,7 @@ def test_checkpoint_loads_into_identical_actions(first_run):
     meta = ckpt.load_metadata(out)
     assert meta["task"] == "reach" and meta["env_steps"] == result.env_steps and meta["action_size"] == 7
     state = ckpt.load_state(out)
-    net = ActorCritic(7, tuple(meta["network"]["hidden_sizes"]), meta["network"]["activation"])
+    net = ActorCritic.from_metadata(7, meta["network"])
     norm = Normalizer(jnp.asarray(state["normalizer"]["mean"]), jnp.asarray(state["normalizer"]["var"]),
                       jnp.asarray(state["normalizer"]["count"]))
     model = build_model(joshua_pb2.ModelConfig(type=joshua_pb2.PPO_POLICY, checkpoint=str(out), action_dim=7))

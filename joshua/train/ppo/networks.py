@@ -36,8 +36,16 @@ class MLP(nn.Module):
         return x
 
 
+# The actor's and the critic's trunks as one module with stacked parameters (leading axis 2):
+# each layer is one batched matmul for both nets, in the forward and the backward pass.
+TwinMLP = nn.vmap(MLP, variable_axes={"params": 0}, split_rngs={"params": True}, in_axes=None, out_axes=0,
+                  axis_size=2)
+
+
 class ActorCritic(nn.Module):
-    """obs → (action mean, log std, value)."""
+    """obs → (action mean, log std, value). `stacked`: separate actor and critic trunks held as one
+    stack ("trunks", [actor, critic] on the leading axis), the same function as two MLPs in half
+    the kernels; PPO's minibatch steps on a GPU are bound by kernel count, not FLOPs."""
 
     action_size: int
     hidden_sizes: Sequence[int] = (256, 256)
@@ -45,12 +53,23 @@ class ActorCritic(nn.Module):
     shared_backbone: bool = False
     init_log_std: float = 0.0
     distribution: str = "gaussian"
+    stacked: bool = False
+
+    @classmethod
+    def from_metadata(cls, action_size: int, network: dict) -> ActorCritic:
+        """The network a checkpoint's metadata ("network") describes; older checkpoints lack the
+        later keys and get the layouts they were trained with."""
+        return cls(action_size, tuple(network["hidden_sizes"]), network.get("activation", "relu"),
+                   network.get("shared_backbone", False), network.get("init_log_std", 0.0),
+                   network.get("policy_distribution", "gaussian"), network.get("stacked_trunks", False))
 
     @nn.compact
     def __call__(self, obs: jax.Array) -> tuple[jax.Array, jax.Array, jax.Array]:
         if self.shared_backbone:
             trunk = MLP(self.hidden_sizes, self.activation, name="trunk")(obs)
             pi, vf = trunk, trunk
+        elif self.stacked:
+            pi, vf = TwinMLP(self.hidden_sizes, self.activation, name="trunks")(obs)
         else:
             pi = MLP(self.hidden_sizes, self.activation, name="actor")(obs)
             vf = MLP(self.hidden_sizes, self.activation, name="critic")(obs)

@@ -18,6 +18,7 @@ import jax.numpy as jnp
 import numpy as np
 import optax
 from flax import struct
+from jax.flatten_util import ravel_pytree
 from jax.sharding import Mesh, NamedSharding
 from jax.sharding import PartitionSpec as P
 
@@ -72,6 +73,8 @@ class PPOSettings:
     adam_eps: float = 1e-5
     segment_length: int = 0               # >0: Brax's scheme, GAE recomputed per minibatch on segments of this length
     policy_distribution: str = "gaussian"  # or "tanh_normal" (Brax's policy, joshua/train/ppo/networks.py)
+    stacked_trunks: bool = True           # actor and critic trunks as one stacked MLP (networks.ActorCritic)
+    flat_params: bool = False             # the minibatch steps carry parameters as one flat vector
 
 
     def __post_init__(self) -> None:
@@ -107,7 +110,7 @@ class PPOSettings:
 
     def network(self, action_size: int) -> ActorCritic:
         return ActorCritic(action_size, tuple(self.hidden_sizes), self.activation, self.shared_backbone,
-                           self.init_log_std, self.policy_distribution)
+                           self.init_log_std, self.policy_distribution, self.stacked_trunks)
 
 
 @struct.dataclass
@@ -137,7 +140,7 @@ def init_train_state(env: MjxEnv, cfg: PPOSettings, seed: int) -> TrainState:
     params = net.init(init_key, jnp.zeros((1, env.observation_size)))
     return TrainState(
         params=params,
-        opt_state=make_optimizer(cfg).init(params),
+        opt_state=make_optimizer(cfg).init(ravel_pytree(params)[0] if cfg.flat_params else params),
         normalizer=Normalizer.create(env.observation_size),
         key=key,
         env_steps=jnp.zeros((), jnp.int64 if jax.config.jax_enable_x64 else jnp.int32),
@@ -204,16 +207,17 @@ def make_update(env: MjxEnv, cfg: PPOSettings, mesh: Mesh):
         full = jax.random.normal(key, (cfg.num_envs, env.action_size))
         return jax.lax.dynamic_slice_in_dim(full, jax.lax.axis_index(AXIS) * local_envs, local_envs)
 
-    def sgd_step(carry: tuple, batch: dict[str, jax.Array]) -> tuple[tuple, dict[str, jax.Array]]:
+    def sgd_step(carry: tuple, batch: dict[str, jax.Array], unravel=None) -> tuple[tuple, dict[str, jax.Array]]:
         params, opt_state, stop = carry
+        tree = (lambda f: unravel(f)) if unravel is not None else (lambda p: p)  # noqa: E731
         if segment:
-            grads, stats = jax.grad(segment_ppo_loss, has_aux=True)(
+            grads, stats = jax.grad(lambda p, *a: segment_ppo_loss(tree(p), *a), has_aux=True)(
                 params, apply_fn, batch, gae, cfg.norm_adv, AXIS, cfg.clip_coef, cfg.clip_vloss, cfg.vf_coef,
                 cfg.ent_coef, cfg.squash)
         else:
             if cfg.norm_adv and not cfg.norm_adv_batch:
                 batch = {**batch, "advantage": normalize_advantages(batch["advantage"], AXIS)}
-            grads, stats = jax.grad(ppo_loss, has_aux=True)(
+            grads, stats = jax.grad(lambda p, *a: ppo_loss(tree(p), *a), has_aux=True)(
                 params, apply_fn, batch, cfg.clip_coef, cfg.clip_vloss, cfg.vf_coef, cfg.ent_coef, cfg.squash)
         grads, stats = jax.lax.pmean((grads, stats), AXIS)
         if cfg.adaptive_lr:  # rsl_rl: this minibatch's KL sets the rate of its own step
@@ -233,12 +237,12 @@ def make_update(env: MjxEnv, cfg: PPOSettings, mesh: Mesh):
         return compute_gae(rewards * cfg.reward_scale, values, bootstrap, dones, truncations, cfg.gamma,
                            cfg.gae_lambda)
 
-    def epoch(carry: tuple, key: jax.Array, data: dict[str, jax.Array]) -> tuple[tuple, dict[str, jax.Array]]:
+    def epoch(carry: tuple, key: jax.Array, data: dict[str, jax.Array], unravel=None) -> tuple[tuple, dict]:
         perm = jax.random.permutation(key, local_batch)
         shuffled = jax.tree.map(
             lambda x: x[perm].reshape((cfg.num_minibatches, -1) + x.shape[1:]), data
         )
-        return jax.lax.scan(sgd_step, carry, shuffled)
+        return jax.lax.scan(partial(sgd_step, unravel=unravel), carry, shuffled)
 
     def update(ts: TrainState, env_state: EnvState) -> tuple[TrainState, EnvState, dict[str, jax.Array]]:
         key, roll_key, perm_key = jax.random.split(ts.key, 3)
@@ -267,10 +271,13 @@ def make_update(env: MjxEnv, cfg: PPOSettings, mesh: Mesh):
             data["old_mean"], data["old_log_std"] = old_mean, old_log_std
         # Different shuffles per device (their data differ anyway); one stream per update.
         perm_key = jax.random.fold_in(perm_key, jax.lax.axis_index(AXIS))
-        carry = (ts.params, ts.opt_state, jnp.zeros((), bool))
+        params, unravel = ravel_pytree(ts.params) if cfg.flat_params else (ts.params, None)
+        carry = (params, ts.opt_state, jnp.zeros((), bool))
         (params, opt_state, _), stats = jax.lax.scan(
-            partial(epoch, data=data), carry, jax.random.split(perm_key, cfg.update_epochs)
+            partial(epoch, data=data, unravel=unravel), carry, jax.random.split(perm_key, cfg.update_epochs)
         )
+        if unravel is not None:
+            params = unravel(params)
         metrics = episode_metrics(traj, AXIS)
         metrics.update(jax.tree.map(jnp.mean, stats))
         if cfg.adaptive_lr:

@@ -1,0 +1,141 @@
+"""Where PPO's time goes between the raw-stepping ceiling and training, per update (ant, 2048 envs,
+the shared hyperparameters of bench/ppo_throughput.py): stepping alone, acting (PPO's rollout), and
+the whole jitted update, for network/parameter layouts and for XLA flag sets (each flag set in a
+process of its own, since XLA reads its flags once). Brax's wrapped ant env is stepped under each
+flag set too, so a flag that speeds up the physics shows on both sides.
+
+    python bench/ppo_overhead.py --out outputs/bench_overhead \
+        --xla "default=;cmdbuf_while=--xla_gpu_enable_command_buffer=FUSION,CUBLAS,CUBLASLT,CUSTOM_CALL,CUDNN,CONDITIONAL,WHILE"
+    python bench/ppo_overhead.py --smoke --out /tmp/overhead     # CPU: tiny, checks the code
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import statistics
+import subprocess
+import sys
+import time
+from dataclasses import replace
+from pathlib import Path
+from typing import Any
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+# layouts: PPOSettings fields per variant (the first is the reference)
+LAYOUTS = {
+    "separate": {"stacked_trunks": False, "flat_params": False},
+    "stacked": {"stacked_trunks": True, "flat_params": False},
+    "flat": {"stacked_trunks": False, "flat_params": True},
+    "stacked_flat": {"stacked_trunks": True, "flat_params": True},
+}
+
+
+def update_rate(update, train_state, env_state, env_steps: int, reps: int) -> float:
+    """Env steps/s of the trainer's jitted, donating update called as the trainer calls it."""
+    import jax
+
+    times = []
+    for _ in range(reps + 2):  # two warm-up calls (compile, and a retrace on weak types)
+        t = time.perf_counter()
+        train_state, env_state, metrics = update(train_state, env_state)
+        jax.block_until_ready(metrics)
+        times.append(time.perf_counter() - t)
+    return env_steps / statistics.median(times[2:])
+
+
+def measure(smoke: bool, layouts: list[str], reps: int) -> dict[str, Any]:
+    """ms per update of stepping, acting and the whole update, for each layout, in this process."""
+    import jax
+
+    from bench.ppo_throughput import SHARED, acting_rate, stepping_rate
+    from joshua.config.compose import compose_system_config
+    from joshua.envs import make_env
+    from joshua.train.ppo.update import PPOSettings, init_train_state, make_mesh, make_update, reset_envs
+
+    envs, steps, minibatches = (16, 10, 4) if smoke else (SHARED["num_envs"], SHARED["our_unroll"],
+                                                          SHARED["minibatches"])
+    env = make_env(compose_system_config("train", ["task=ant"]).ai.training.task)
+    per_update = envs * steps
+    ms = lambda rate: 1e3 * per_update / rate  # noqa: E731
+    state = jax.jit(jax.vmap(env.reset))(jax.random.split(jax.random.PRNGKey(0), envs))
+    out: dict[str, Any] = {"device": f"{jax.devices()[0].platform}:{jax.devices()[0].device_kind}",
+                           "xla_flags": os.environ.get("XLA_FLAGS", ""), "env_steps_per_update": per_update,
+                           "unroll_substeps": env.unroll_substeps}
+    out["stepping_ms"] = ms(stepping_rate(jax.vmap(env.step), state, env.action_size, envs, steps, reps))
+    out["acting_ms"] = ms(acting_rate(env, envs, steps, reps))
+    base = PPOSettings(num_envs=envs, num_steps=steps, learning_rate=SHARED["learning_rate"], gamma=SHARED["gamma"],
+                       clip_coef=SHARED["clip"], ent_coef=SHARED["entropy"], reward_scale=SHARED["reward_scale"],
+                       update_epochs=SHARED["epochs"], num_minibatches=minibatches,
+                       activation=SHARED["activation"], max_grad_norm=0.0, init_log_std=-0.37)
+    mesh = make_mesh()
+    for name in layouts:
+        cfg = replace(base, **LAYOUTS[name])
+        update = make_update(env, cfg, mesh)
+        rate = update_rate(update, init_train_state(env, cfg, 0), reset_envs(env, jax.random.PRNGKey(0), envs, mesh),
+                           per_update, reps)
+        out[f"update_ms/{name}"] = ms(rate)
+        out[f"learning_ms/{name}"] = ms(rate) - out["acting_ms"]
+        out[f"learning_us_per_sgd_step/{name}"] = 1e3 * out[f"learning_ms/{name}"] / (
+            cfg.update_epochs * cfg.num_minibatches)
+        print(f"{name}: update {out[f'update_ms/{name}']:.2f} ms, learning {out[f'learning_ms/{name}']:.2f} ms",
+              flush=True)
+    try:
+        from bench.ppo_throughput import shim_jax
+
+        shim_jax()
+        from brax import envs as brax_envs
+        from brax.envs.wrappers import training as brax_wrappers
+
+        benv = brax_wrappers.wrap(brax_envs.get_environment("ant", backend="mjx"), episode_length=1000,
+                                  action_repeat=1)
+        bstate = jax.jit(benv.reset)(jax.random.split(jax.random.PRNGKey(0), envs))
+        out["brax_training_env_stepping_ms"] = ms(stepping_rate(benv.step, bstate, benv.action_size, envs, steps,
+                                                                reps))
+    except Exception as err:  # noqa: BLE001 - the bench reports what it could not measure
+        out["brax_error"] = repr(err)
+    return out
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--out", default="outputs/bench_overhead")
+    parser.add_argument("--smoke", action="store_true")
+    parser.add_argument("--layouts", default=",".join(LAYOUTS))
+    parser.add_argument("--reps", type=int, default=5)
+    parser.add_argument("--xla", default="", help="NAME=FLAGS;NAME=FLAGS: one process per flag set, FLAGS added "
+                                                  "to XLA_FLAGS (empty: this process only)")
+    parser.add_argument("--child", default="", help=argparse.SUPPRESS)
+    args = parser.parse_args(argv)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    layouts = [name for name in args.layouts.split(",") if name]
+    reps = 1 if args.smoke else args.reps
+    if args.child or not args.xla:
+        result = measure(args.smoke, layouts, reps)
+        (out / f"overhead_{args.child or 'default'}.json").write_text(json.dumps(result, indent=1))
+        print(json.dumps(result, indent=1))
+        return 0
+    results: dict[str, Any] = {"date_utc": time.strftime("%Y-%m-%d %H:%M:%S", time.gmtime())}
+    for spec in filter(None, args.xla.split(";")):
+        name, _, flags = spec.partition("=")
+        env = {**os.environ, "XLA_FLAGS": " ".join(filter(None, [os.environ.get("XLA_FLAGS", ""), flags]))}
+        t = time.perf_counter()
+        proc = subprocess.run([sys.executable, __file__, "--out", str(out), "--layouts", args.layouts, "--reps",
+                               str(args.reps), "--child", name] + (["--smoke"] if args.smoke else []), env=env)
+        path = out / f"overhead_{name}.json"
+        results[name] = (json.loads(path.read_text()) if proc.returncode == 0 and path.exists()
+                         else {"error": f"exit {proc.returncode}", "xla_flags": env["XLA_FLAGS"]})
+        results[name]["wall_s"] = time.perf_counter() - t
+        (out / "ppo_overhead.json").write_text(json.dumps(results, indent=1))
+    summary = {name: {k: round(v, 2) for k, v in r.items() if isinstance(v, float)}
+               for name, r in results.items() if isinstance(r, dict)}
+    print(json.dumps(summary, indent=1))
+    return 0
+
+
+if __name__ == "__main__":
+    os.environ.setdefault("MUJOCO_GL", "egl")
+    sys.exit(main())
