@@ -179,6 +179,7 @@ def train_run(name: str, args: argparse.Namespace, out: Path) -> dict[str, Any]:
                       "backend.total_timesteps=192"]
     else:
         overrides.append("backend.total_timesteps=10000000000")   # the wall budget ends it
+    overrides += list(filter(None, args.train_overrides.split(",")))
     config = compose_system_config("train", overrides)
     with make_tracker(config) as inner:
         tracker = TimedTracker(inner)
@@ -280,6 +281,9 @@ def main(argv: list[str] | None = None) -> int:
                         help="training wall seconds per run, compile included (the trainer's max_seconds)")
     parser.add_argument("--num-envs", type=int, default=4096, help="envs for the throughput part")
     parser.add_argument("--eval-envs", type=int, default=16)
+    parser.add_argument("--train-overrides", default="",
+                        help="comma list of overrides for every training run, e.g. "
+                             "backend.num_envs=256,backend.num_minibatches=8 for a CPU run")
     parser.add_argument("--video-steps", type=int, default=300)
     parser.add_argument("--no-video", dest="video", action="store_false")
     parser.add_argument("--no-throughput", dest="throughput", action="store_false")
