@@ -209,7 +209,7 @@ def make_update(env: MjxEnv, cfg: PPOSettings, mesh: Mesh):
 
     def sgd_step(carry: tuple, batch: dict[str, jax.Array], unravel=None) -> tuple[tuple, dict[str, jax.Array]]:
         params, opt_state, stop = carry
-        tree = (lambda f: unravel(f)) if unravel is not None else (lambda p: p)  # noqa: E731
+        tree = unravel or (lambda p: p)  # flat_params: the loss sees the tree, the step the flat vector  # noqa: E731
         if segment:
             grads, stats = jax.grad(lambda p, *a: segment_ppo_loss(tree(p), *a), has_aux=True)(
                 params, apply_fn, batch, gae, cfg.norm_adv, AXIS, cfg.clip_coef, cfg.clip_vloss, cfg.vf_coef,
