@@ -86,6 +86,18 @@ def reach_env():
     return make_env(config.ai.training.task)
 
 
+def params_after_two_updates(env, cfg: PPOSettings):
+    """The parameters after two updates from seed 0 on one device (finite losses checked)."""
+    mesh = make_mesh(jax.devices()[:1])
+    update = make_update(env, cfg, mesh)
+    ts = replicate(init_train_state(env, cfg, 0), mesh)
+    es = reset_envs(env, jax.random.PRNGKey(3), cfg.num_envs, mesh)
+    for _ in range(2):
+        ts, es, metrics = update(ts, es)
+    assert np.isfinite(float(metrics["loss/value"]))
+    return jax.device_get(ts.params)
+
+
 @pytest.mark.parametrize("distribution", ["gaussian", "tanh_normal"])
 def test_one_segment_per_unroll_gives_the_cleanrl_update(reach_env, distribution):
     """One minibatch, one epoch, no obs normalisation: recomputing GAE with the params that collected
@@ -93,17 +105,8 @@ def test_one_segment_per_unroll_gives_the_cleanrl_update(reach_env, distribution
     base = dict(num_envs=8, num_steps=8, update_epochs=1, num_minibatches=1, hidden_sizes=(16, 16),
                 learning_rate=1e-2, normalize_observations=False, gamma=0.97, reward_scale=10.0,
                 ent_coef=0.01, policy_distribution=distribution)
-    mesh = make_mesh(jax.devices()[:1])
-    params = []
-    for segment in (0, 8):
-        cfg = PPOSettings(**base, segment_length=segment)
-        update = make_update(reach_env, cfg, mesh)
-        ts = replicate(init_train_state(reach_env, cfg, 0), mesh)
-        es = reset_envs(reach_env, jax.random.PRNGKey(3), cfg.num_envs, mesh)
-        for _ in range(2):
-            ts, es, metrics = update(ts, es)
-        assert np.isfinite(float(metrics["loss/value"]))
-        params.append(jax.tree.leaves(jax.device_get(ts.params)))
+    params = [jax.tree.leaves(params_after_two_updates(reach_env, PPOSettings(**base, segment_length=segment)))
+              for segment in (0, 8)]
     for a, b in zip(*params, strict=True):
         np.testing.assert_allclose(np.asarray(b), np.asarray(a), rtol=1e-3, atol=1e-5)
 
@@ -120,16 +123,7 @@ def test_flat_parameters_give_the_same_update(reach_env):
     change of the update: two updates of 2 epochs × 2 minibatches land on the same parameters."""
     base = dict(num_envs=8, num_steps=8, update_epochs=2, num_minibatches=2, hidden_sizes=(16, 16),
                 learning_rate=1e-2, gamma=0.97, ent_coef=0.01)
-    mesh = make_mesh(jax.devices()[:1])
-    params = []
-    for flat in (False, True):
-        cfg = PPOSettings(**base, flat_params=flat)
-        update = make_update(reach_env, cfg, mesh)
-        ts = replicate(init_train_state(reach_env, cfg, 0), mesh)
-        es = reset_envs(reach_env, jax.random.PRNGKey(3), cfg.num_envs, mesh)
-        for _ in range(2):
-            ts, es, _ = update(ts, es)
-        params.append(jax.device_get(ts.params))
+    params = [params_after_two_updates(reach_env, PPOSettings(**base, flat_params=flat)) for flat in (False, True)]
     assert jax.tree.structure(params[0]) == jax.tree.structure(params[1])
     for a, b in zip(*map(jax.tree.leaves, params), strict=True):
         np.testing.assert_allclose(np.asarray(b), np.asarray(a), rtol=1e-4, atol=1e-6)
