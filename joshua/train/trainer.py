@@ -88,6 +88,26 @@ def ppo_settings(ppo: joshua_pb2.PPOConfig):
     return PPOSettings(**values)
 
 
+# What fixes the layout of the saved parameters and optimizer state, with the value that checkpoints
+# written before the setting existed were trained with.
+LAYOUT_SETTINGS = {"hidden_sizes": None, "activation": "relu", "shared_backbone": False,
+                   "policy_distribution": "gaussian", "stacked_trunks": False, "flat_params": False}
+
+
+def check_resumable(metadata: dict[str, Any], cfg, resume: str) -> None:
+    """A checkpoint restores only into the layout it was saved with: name the setting that differs."""
+    saved_ppo, saved_net = metadata.get("ppo", {}), metadata.get("network", {})
+    for name, older in LAYOUT_SETTINGS.items():
+        saved = saved_net.get(name, saved_ppo.get(name, older))
+        current = getattr(cfg, name)
+        if name == "hidden_sizes":
+            saved, current = list(saved or []), list(current)
+        if saved != current:
+            raise ConfigError(f"ai.training.resume={resume}: the checkpoint was trained with backend.{name}="
+                              f"{saved!r}, this run has {current!r}; set backend.{name} to the checkpoint's value "
+                              f"to resume it")
+
+
 _COMPILED: dict[tuple, tuple[Any, Any]] = {}
 
 
@@ -144,6 +164,7 @@ def train_mjx(config: joshua_pb2.SystemConfig, tracker) -> TrainResult:
     state = init_train_state(env, cfg, int(tc.seed))
     if tc.resume:
         source = ckpt.find_checkpoint(tc.resume)
+        check_resumable(ckpt.load_metadata(source), cfg, tc.resume)
         state = ckpt.load_state(source, state)
         log.info("resumed from %s at %d env steps (update %d)", source, int(state.env_steps), int(state.update))
     state = replicate(state, mesh)

@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 
 from joshua.config.compose import compose_system_config
+from joshua.config.errors import ConfigError
 from joshua.models import Observation, build_model
 from joshua.proto import joshua_pb2
 from joshua.train import checkpoint as ckpt
@@ -91,6 +92,14 @@ def test_reach_policy_drives_the_sim_robot_over_ros(first_run, tmp_path):
     sim_log = (tmp_path / "sim_robot.log").read_text()
     assert "goal marker on /target_position, moved every 1 s" in sim_log
     assert "commands (0 ignored)" in sim_log and " 0 commands" not in sim_log
+
+
+def test_resume_names_a_setting_that_changes_the_saved_layout(first_run, tmp_path):
+    _, out = first_run
+    config = compose_system_config("train", TINY + [f"ai.training.output_dir={tmp_path}", f"resume={out}",
+                                                     "backend.stacked_trunks=false"])
+    with pytest.raises(ConfigError, match=r"backend\.stacked_trunks=True, this run has False"):
+        run_training(config)
 
 
 def test_resume_continues_step_count_and_curve(first_run, tmp_path):
