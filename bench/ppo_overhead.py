@@ -50,14 +50,18 @@ def measure(smoke: bool, layouts: list[str], reps: int) -> dict[str, Any]:
     """ms per update of stepping, acting and the whole update, for each layout, in this process."""
     import jax
 
-    from bench.ppo_throughput import SHARED, acting_rate, stepping_rate
+    from bench.ppo_throughput import SHARED, acting_rate, ours_overrides, stepping_rate
     from joshua.config.compose import compose_system_config
     from joshua.envs import make_env
-    from joshua.train.ppo.update import PPOSettings, init_train_state, make_mesh, make_update, reset_envs
+    from joshua.train.ppo.update import init_train_state, make_mesh, make_update, reset_envs
+    from joshua.train.trainer import ppo_settings
 
-    envs, steps, minibatches = (16, 10, 4) if smoke else (SHARED["num_envs"], SHARED["our_unroll"],
-                                                          SHARED["minibatches"])
-    env = make_env(compose_system_config("train", ["task=ant"]).ai.training.task)
+    envs, steps = (16, 10) if smoke else (SHARED["num_envs"], SHARED["our_unroll"])
+    # the settings of the throughput bench's runs of ours, through the same config path
+    overrides = ours_overrides("ant", envs, steps, envs * steps, 1, 0, 0, Path("/tmp/ppo_overhead_runs"), shared=True)
+    config = compose_system_config("train", overrides + (["backend.num_minibatches=4"] if smoke else []))
+    env = make_env(config.ai.training.task)
+    base = ppo_settings(config.ai.training.ppo)
     per_update = envs * steps
     ms = lambda rate: 1e3 * per_update / rate  # noqa: E731
     state = jax.jit(jax.vmap(env.reset))(jax.random.split(jax.random.PRNGKey(0), envs))
@@ -66,10 +70,6 @@ def measure(smoke: bool, layouts: list[str], reps: int) -> dict[str, Any]:
                            "unroll_substeps": env.unroll_substeps}
     out["stepping_ms"] = ms(stepping_rate(jax.vmap(env.step), state, env.action_size, envs, steps, reps))
     out["acting_ms"] = ms(acting_rate(env, envs, steps, reps))
-    base = PPOSettings(num_envs=envs, num_steps=steps, learning_rate=SHARED["learning_rate"], gamma=SHARED["gamma"],
-                       clip_coef=SHARED["clip"], ent_coef=SHARED["entropy"], reward_scale=SHARED["reward_scale"],
-                       update_epochs=SHARED["epochs"], num_minibatches=minibatches,
-                       activation=SHARED["activation"], max_grad_norm=0.0, init_log_std=-0.37)
     mesh = make_mesh()
     for name in layouts:
         cfg = replace(base, **LAYOUTS[name])

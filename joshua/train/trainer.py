@@ -82,29 +82,28 @@ def ppo_settings(ppo: joshua_pb2.PPOConfig):
         value = getattr(ppo, f.name)
         if f.name == "hidden_sizes":
             value = tuple(int(v) for v in value)
-        has_presence = ppo.DESCRIPTOR.fields_by_name[f.name].has_presence and f.name != "hidden_sizes"
-        if (ppo.HasField(f.name) if has_presence else (f.name in literal or value)):
+        if ppo.HasField(f.name) if ppo.DESCRIPTOR.fields_by_name[f.name].has_presence else (f.name in literal or value):
             values[f.name] = value
     return PPOSettings(**values)
 
 
-# What fixes the layout of the saved parameters and optimizer state, with the value that checkpoints
-# written before the setting existed were trained with.
-LAYOUT_SETTINGS = {"hidden_sizes": None, "activation": "relu", "shared_backbone": False,
-                   "policy_distribution": "gaussian", "stacked_trunks": False, "flat_params": False}
+# The settings that fix the layout of the saved parameters and optimizer state.
+LAYOUT_SETTINGS = ("hidden_sizes", "activation", "shared_backbone", "policy_distribution", "stacked_trunks",
+                   "flat_params")
 
 
 def check_resumable(metadata: dict[str, Any], cfg, resume: str) -> None:
     """A checkpoint restores only into the layout it was saved with: name the setting that differs."""
-    saved_ppo, saved_net = metadata.get("ppo", {}), metadata.get("network", {})
-    for name, older in LAYOUT_SETTINGS.items():
-        saved = saved_net.get(name, saved_ppo.get(name, older))
-        current = getattr(cfg, name)
+    from joshua.train.ppo.networks import OLDER_CHECKPOINT_NETWORK
+
+    saved = {**OLDER_CHECKPOINT_NETWORK, "flat_params": False, **metadata.get("ppo", {}), **metadata.get("network", {})}
+    for name in LAYOUT_SETTINGS:
+        was, now = saved.get(name), getattr(cfg, name)
         if name == "hidden_sizes":
-            saved, current = list(saved or []), list(current)
-        if saved != current:
+            was, now = list(was or []), list(now)
+        if was != now:
             raise ConfigError(f"ai.training.resume={resume}: the checkpoint was trained with backend.{name}="
-                              f"{saved!r}, this run has {current!r}; set backend.{name} to the checkpoint's value "
+                              f"{was!r}, this run has {now!r}; set backend.{name} to the checkpoint's value "
                               f"to resume it")
 
 

@@ -42,6 +42,12 @@ TwinMLP = nn.vmap(MLP, variable_axes={"params": 0}, split_rngs={"params": True},
                   axis_size=2)
 
 
+# Network settings a checkpoint's metadata may lack, at the values the checkpoints written before
+# each setting existed were trained with.
+OLDER_CHECKPOINT_NETWORK = {"activation": "relu", "shared_backbone": False, "init_log_std": 0.0,
+                            "policy_distribution": "gaussian", "stacked_trunks": False}
+
+
 class ActorCritic(nn.Module):
     """obs → (action mean, log std, value). `stacked`: separate actor and critic trunks held as one
     stack ("trunks", [actor, critic] on the leading axis), the same function as two MLPs in half
@@ -59,9 +65,9 @@ class ActorCritic(nn.Module):
     def from_metadata(cls, action_size: int, network: dict) -> ActorCritic:
         """The network a checkpoint's metadata ("network") describes; older checkpoints lack the
         later keys and get the layouts they were trained with."""
-        return cls(action_size, tuple(network["hidden_sizes"]), network.get("activation", "relu"),
-                   network.get("shared_backbone", False), network.get("init_log_std", 0.0),
-                   network.get("policy_distribution", "gaussian"), network.get("stacked_trunks", False))
+        n = {**OLDER_CHECKPOINT_NETWORK, **network}
+        return cls(action_size, tuple(n["hidden_sizes"]), n["activation"], n["shared_backbone"], n["init_log_std"],
+                   n["policy_distribution"], n["stacked_trunks"])
 
     @nn.compact
     def __call__(self, obs: jax.Array) -> tuple[jax.Array, jax.Array, jax.Array]:
