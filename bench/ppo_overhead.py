@@ -7,6 +7,7 @@ flag set too, so a flag that speeds up the physics shows on both sides.
     python bench/ppo_overhead.py --out outputs/bench_overhead \
         --xla "default=;cmdbuf_while=--xla_gpu_enable_command_buffer=FUSION,CUBLAS,CUBLASLT,CUSTOM_CALL,CUDNN,CONDITIONAL,WHILE"
     python bench/ppo_overhead.py --smoke --out /tmp/overhead     # CPU: tiny, checks the code
+    python bench/ppo_overhead.py --count-ops --envs 256 --out /tmp/ops   # instructions per Adam step, any device
 """
 
 from __future__ import annotations
@@ -14,6 +15,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import re
 import statistics
 import subprocess
 import sys
@@ -46,22 +48,74 @@ def update_rate(update, train_state, env_state, env_steps: int, reps: int) -> fl
     return env_steps / statistics.median(times[2:])
 
 
+def bench_setup(smoke: bool, envs: int = 0):
+    """(env, PPOSettings, envs, unroll): the settings of the throughput bench's runs of ours, built
+    through the same config path."""
+    from bench.ppo_throughput import SHARED, ours_overrides
+    from joshua.config.compose import compose_system_config
+    from joshua.envs import make_env
+    from joshua.train.trainer import ppo_settings
+
+    envs, steps = (16, 10) if smoke else (envs or SHARED["num_envs"], SHARED["our_unroll"])
+    overrides = ours_overrides("ant", envs, steps, envs * steps, 1, 0, 0, Path("/tmp/ppo_overhead_runs"), shared=True)
+    config = compose_system_config("train", overrides + (["backend.num_minibatches=4"] if smoke else []))
+    return make_env(config.ai.training.task), ppo_settings(config.ai.training.ppo), envs, steps
+
+
+def loop_body_sizes(hlo_text: str) -> list[tuple[int, int]]:
+    """(trip count, instructions) of every while loop in compiled HLO text, counting what becomes
+    work (fusions, matmuls, copies, ...), not tuples, parameters, constants or bitcasts."""
+    bodies: dict[str, list[str]] = {}
+    current = None
+    for line in hlo_text.splitlines():
+        if head := re.match(r"^(?:ENTRY )?%?(\S+) .*\{\s*$", line):
+            current = bodies.setdefault(head.group(1), [])
+        elif line.startswith("}"):
+            current = None
+        elif current is not None and " = " in line:
+            current.append(line)
+    free = ("parameter(", "get-tuple-element(", "tuple(", "bitcast(", "constant(", "after-all(")
+    sizes = []
+    for lines in bodies.values():
+        for line in lines:
+            if (loop := re.search(r"while\(.*body=%?([\w.\-]+)", line)) and loop.group(1) in bodies:
+                trip = re.search(r'known_trip_count[^0-9]*(\d+)', line)
+                work = [op for op in bodies[loop.group(1)] if not any(f in op for f in free)]
+                sizes.append((int(trip.group(1)) if trip else -1, len(work)))
+    return sorted(sizes)
+
+
+def count_ops(smoke: bool, layouts: list[str], envs: int) -> dict[str, Any]:
+    """Per layout, the instructions in the minibatch loop's body of the compiled update: a proxy for
+    kernels per Adam step that runs without a GPU (XLA:CPU fuses differently, so the direction
+    counts, not the number)."""
+    import jax
+
+    from joshua.train.ppo.update import init_train_state, make_mesh, make_update, reset_envs
+
+    env, base, envs, _ = bench_setup(smoke, envs)
+    mesh = make_mesh()
+    out: dict[str, Any] = {"device": f"{jax.devices()[0].platform}:{jax.devices()[0].device_kind}", "envs": envs}
+    for name in layouts:
+        cfg = replace(base, **LAYOUTS[name])
+        update = make_update(env, cfg, mesh)
+        text = update.lower(init_train_state(env, cfg, 0), reset_envs(env, jax.random.PRNGKey(0), envs, mesh)
+                            ).compile().as_text()
+        sizes = loop_body_sizes(text)
+        out[f"minibatch_body_ops/{name}"] = [n for trip, n in sizes if trip == cfg.num_minibatches]
+        out[f"loops/{name}"] = sizes
+        print(name, out[f"minibatch_body_ops/{name}"], flush=True)
+    return out
+
+
 def measure(smoke: bool, layouts: list[str], reps: int) -> dict[str, Any]:
     """ms per update of stepping, acting and the whole update, for each layout, in this process."""
     import jax
 
-    from bench.ppo_throughput import SHARED, acting_rate, ours_overrides, stepping_rate
-    from joshua.config.compose import compose_system_config
-    from joshua.envs import make_env
+    from bench.ppo_throughput import acting_rate, stepping_rate
     from joshua.train.ppo.update import init_train_state, make_mesh, make_update, reset_envs
-    from joshua.train.trainer import ppo_settings
 
-    envs, steps = (16, 10) if smoke else (SHARED["num_envs"], SHARED["our_unroll"])
-    # the settings of the throughput bench's runs of ours, through the same config path
-    overrides = ours_overrides("ant", envs, steps, envs * steps, 1, 0, 0, Path("/tmp/ppo_overhead_runs"), shared=True)
-    config = compose_system_config("train", overrides + (["backend.num_minibatches=4"] if smoke else []))
-    env = make_env(config.ai.training.task)
-    base = ppo_settings(config.ai.training.ppo)
+    env, base, envs, steps = bench_setup(smoke)
     per_update = envs * steps
     ms = lambda rate: 1e3 * per_update / rate  # noqa: E731
     state = jax.jit(jax.vmap(env.reset))(jax.random.split(jax.random.PRNGKey(0), envs))
@@ -107,12 +161,19 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--reps", type=int, default=5)
     parser.add_argument("--xla", default="", help="NAME=FLAGS;NAME=FLAGS: one process per flag set, FLAGS added "
                                                   "to XLA_FLAGS (empty: this process only)")
+    parser.add_argument("--count-ops", action="store_true",
+                        help="no timing: instructions per minibatch step of the compiled update, per layout")
+    parser.add_argument("--envs", type=int, default=0, help="envs for --count-ops (0 = 2048)")
     parser.add_argument("--child", default="", help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     layouts = [name for name in args.layouts.split(",") if name]
     reps = 1 if args.smoke else args.reps
+    if args.count_ops:
+        result = count_ops(args.smoke, layouts, args.envs)
+        (out / "ppo_ops.json").write_text(json.dumps(result, indent=1))
+        return 0
     if args.child or not args.xla:
         result = measure(args.smoke, layouts, reps)
         (out / f"overhead_{args.child or 'default'}.json").write_text(json.dumps(result, indent=1))

@@ -27,7 +27,7 @@ backend:
   activation: relu
   shared_backbone: false        # true: one 256-256 trunk with actor and critic heads (the seed's figure)
   stacked_trunks: true          # actor and critic trunks as one stacked MLP (false: two modules)
-  flat_params: false            # true: the minibatch steps carry the parameters as one flat vector
+  flat_params: true             # the minibatch steps carry parameters and Adam moments as one flat vector (false: the tree)
   segment_length: 0             # >0: Brax's per-minibatch GAE on segments of this many steps
   policy_distribution: gaussian  # or tanh_normal (Brax's squashed Gaussian with a per-state std)
   target_kl: 0.0                # 0 = no early stop
