@@ -76,7 +76,7 @@ def ppo_settings(ppo: joshua_pb2.PPOConfig):
     from joshua.train.ppo.update import PPOSettings
 
     literal = {"anneal_lr", "clip_vloss", "norm_adv", "normalize_observations", "shared_backbone", "ent_coef",
-               "max_grad_norm", "target_kl", "init_log_std", "eval_envs", "flat_params"}
+               "max_grad_norm", "target_kl", "init_log_std", "eval_envs"}
     values = {}
     for f in fields(PPOSettings):
         value = getattr(ppo, f.name)

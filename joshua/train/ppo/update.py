@@ -74,7 +74,7 @@ class PPOSettings:
     segment_length: int = 0               # >0: Brax's scheme, GAE recomputed per minibatch on segments of this length
     policy_distribution: str = "gaussian"  # or "tanh_normal" (Brax's policy, joshua/train/ppo/networks.py)
     stacked_trunks: bool = True           # actor and critic trunks as one stacked MLP (networks.ActorCritic)
-    flat_params: bool = False             # the minibatch steps carry parameters as one flat vector
+    flat_params: bool = True              # the minibatch steps carry parameters as one flat vector
 
 
     def __post_init__(self) -> None:
