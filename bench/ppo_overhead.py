@@ -35,8 +35,9 @@ LAYOUTS = {
 }
 
 
-def update_rate(update, train_state, env_state, env_steps: int, reps: int) -> float:
-    """Env steps/s of the trainer's jitted, donating update called as the trainer calls it."""
+def update_rate(update, train_state, env_state, env_steps: int, reps: int) -> tuple[float, Any, Any]:
+    """Env steps/s of the trainer's jitted, donating update called as the trainer calls it, and the
+    states it left (the inputs are donated)."""
     import jax
 
     times = []
@@ -45,7 +46,106 @@ def update_rate(update, train_state, env_state, env_steps: int, reps: int) -> fl
         train_state, env_state, metrics = update(train_state, env_state)
         jax.block_until_ready(metrics)
         times.append(time.perf_counter() - t)
-    return env_steps / statistics.median(times[2:])
+    return env_steps / statistics.median(times[2:]), train_state, env_state
+
+
+def hlo_phases(hlo_text: str) -> dict[str, str]:
+    """Instruction name → the while loops around it, as their trip counts from the entry ("entry",
+    "entry>80" for the rollout's scan, "entry>4>32" for the minibatch steps): a profile's kernels name
+    the instruction they run, and this says which part of the update each belongs to."""
+    owner: dict[str, str] = {}
+    parent: dict[str, tuple[str, str]] = {}
+    current = None
+    for line in hlo_text.splitlines():
+        if head := re.match(r"^(?:ENTRY )?%?(\S+) .*\{\s*$", line):
+            current = head.group(1)
+            if line.startswith("ENTRY"):
+                parent[current] = ("", "entry")
+        elif line.startswith("}"):
+            current = None
+        elif current is not None and (name := re.match(r"\s*(?:ROOT )?%?([\w.\-]+) = ", line)):
+            owner[name.group(1)] = current
+            if loop := re.search(r"while\(.*condition=%?([\w.\-]+), body=%?([\w.\-]+)", line):
+                trip = re.search(r"known_trip_count[^0-9]*(\d+)", line)
+                parent[loop.group(2)] = (current, trip.group(1) if trip else "while")
+                parent[loop.group(1)] = (current, "cond")
+            for callee in re.findall(r"(?:calls|to_apply|branch_computations|true_computation|false_computation)"
+                                     r"=\{?%?([\w.\-]+)", line):
+                parent.setdefault(callee, (current, ""))
+
+    def label(computation: str, depth: int = 0) -> str:
+        up, step = parent.get(computation, ("", "?"))
+        if not up or depth > 20:
+            return step
+        return label(up, depth + 1) + (f">{step}" if step else "")
+
+    # the profiler names kernels as the instructions with "_" for "." (fusion.12 → fusion_12)
+    return {alias: label(computation) for name, computation in owner.items() for alias in (name, name.replace(".", "_"))}
+
+
+def summarize_trace(events: list[dict], phases: dict[str, str], updates: int) -> dict[str, Any]:
+    """Per update, from a profile's Chrome-trace events: the first GPU's kernels per phase (count and
+    summed time), its busy time (union of kernel intervals) against the update's span, and the
+    kernels that take the most time."""
+    gpu = {e["pid"] for e in events if e.get("ph") == "M" and e.get("name") == "process_name"
+           and str(e["args"].get("name", "")).startswith("/device:GPU:0")}
+    streams = {(e["pid"], e["tid"]) for e in events if e.get("ph") == "M" and e.get("name") == "thread_name"
+               and e["pid"] in gpu and str(e["args"].get("name", "")).startswith("Stream")}
+    kernels = [e for e in events if e.get("ph") == "X" and (e.get("pid"), e.get("tid")) in streams]
+    source = "gpu kernels"
+    if not kernels:  # a CPU run (smoke test): XLA's thunks, whose while thunks enclose their bodies'
+        kernels = [e for e in events if e.get("ph") == "X" and "hlo_op" in e.get("args", {})]
+        source = "cpu thunks (nested: times overlap)"
+    if not kernels:
+        return {"error": "no kernel events in the trace"}
+    per_phase: dict[str, list[float]] = {}
+    per_kernel: dict[tuple[str, str], float] = {}
+    for e in kernels:
+        op = e.get("args", {}).get("hlo_op", e["name"])
+        phase = phases.get(op, "?")
+        count_time = per_phase.setdefault(phase, [0, 0.0])
+        count_time[0] += 1
+        count_time[1] += e["dur"]
+        per_kernel[(phase, e["name"])] = per_kernel.get((phase, e["name"]), 0.0) + e["dur"]
+    intervals = sorted((e["ts"], e["ts"] + e["dur"]) for e in kernels)
+    busy, end = 0.0, intervals[0][0]
+    for start, stop in intervals:
+        busy += max(0.0, stop - max(start, end))
+        end = max(end, stop)
+    span = intervals[-1][1] - intervals[0][0]
+    top = sorted(per_kernel.items(), key=lambda kv: -kv[1])[:25]
+    return {
+        "source": source,
+        "updates_traced": updates,
+        "span_ms": span / 1e3 / updates,
+        "busy_ms": busy / 1e3 / updates,
+        "kernels": len(kernels) / updates,
+        "phases": {phase: {"kernels": n / updates, "ms": t / 1e3 / updates}
+                   for phase, (n, t) in sorted(per_phase.items(), key=lambda kv: -kv[1][1])},
+        "top_kernels_ms": [[phase, name, t / 1e3 / updates] for (phase, name), t in top],
+    }
+
+
+def profile_update(update, train_state, env_state, updates: int, out: Path) -> dict[str, Any]:
+    """Trace `updates` calls of the (already compiled) update and summarise its kernels by phase."""
+    import gzip
+    import tempfile
+
+    import jax
+
+    phases = hlo_phases(update.lower(train_state, env_state).compile().as_text())  # a cache hit
+    with tempfile.TemporaryDirectory() as trace_dir:
+        with jax.profiler.trace(trace_dir, create_perfetto_trace=True):
+            for _ in range(updates):
+                train_state, env_state, metrics = update(train_state, env_state)
+                jax.block_until_ready(metrics)
+        trace = next(Path(trace_dir).rglob("perfetto_trace.json.gz"))
+        data = json.loads(gzip.decompress(trace.read_bytes()))
+        if trace.stat().st_size < 20e6:  # kept for a look in Perfetto (ui.perfetto.dev)
+            out.mkdir(parents=True, exist_ok=True)
+            (out / "profile_trace.json.gz").write_bytes(trace.read_bytes())
+    events = data["traceEvents"] if isinstance(data, dict) else data
+    return summarize_trace(events, phases, updates)
 
 
 def bench_setup(smoke: bool, envs: int = 0):
@@ -108,8 +208,18 @@ def count_ops(smoke: bool, layouts: list[str], envs: int) -> dict[str, Any]:
     return out
 
 
-def measure(smoke: bool, layouts: list[str], reps: int) -> dict[str, Any]:
-    """ms per update of stepping, acting and the whole update, for each layout, in this process."""
+def measure(smoke: bool, layouts: list[str], reps: int, profile: int = 0, out_dir: Path | None = None,
+            brax: bool = True, save=lambda result: None) -> dict[str, Any]:
+    """ms per update of stepping, acting and the whole update, for each layout, in this process;
+    `profile` > 0 traces that many updates of each layout and splits their kernel time by phase.
+    `save(result)` after each part: a call cut short (each part compiles for up to a minute on a
+    GPU) still returns the parts it finished."""
+
+    def done(key: str, value: Any) -> None:
+        out[key] = value
+        print(f"{key}: {value if isinstance(value, dict) else round(value, 2)}", flush=True)
+        save(out)
+
     import jax
 
     from bench.ppo_throughput import acting_rate, stepping_rate
@@ -122,20 +232,22 @@ def measure(smoke: bool, layouts: list[str], reps: int) -> dict[str, Any]:
     out: dict[str, Any] = {"device": f"{jax.devices()[0].platform}:{jax.devices()[0].device_kind}",
                            "xla_flags": os.environ.get("XLA_FLAGS", ""), "env_steps_per_update": per_update,
                            "unroll_substeps": env.unroll_substeps}
-    out["stepping_ms"] = ms(stepping_rate(jax.vmap(env.step), state, env.action_size, envs, steps, reps))
-    out["acting_ms"] = ms(acting_rate(env, envs, steps, reps))
+    done("stepping_ms", ms(stepping_rate(jax.vmap(env.step), state, env.action_size, envs, steps, reps)))
+    done("acting_ms", ms(acting_rate(env, envs, steps, reps)))
     mesh = make_mesh()
     for name in layouts:
         cfg = replace(base, **LAYOUTS[name])
         update = make_update(env, cfg, mesh)
-        rate = update_rate(update, init_train_state(env, cfg, 0), reset_envs(env, jax.random.PRNGKey(0), envs, mesh),
-                           per_update, reps)
+        rate, ts, es = update_rate(update, init_train_state(env, cfg, 0),
+                                   reset_envs(env, jax.random.PRNGKey(0), envs, mesh), per_update, reps)
         out[f"update_ms/{name}"] = ms(rate)
         out[f"learning_ms/{name}"] = ms(rate) - out["acting_ms"]
-        out[f"learning_us_per_sgd_step/{name}"] = 1e3 * out[f"learning_ms/{name}"] / (
-            cfg.update_epochs * cfg.num_minibatches)
-        print(f"{name}: update {out[f'update_ms/{name}']:.2f} ms, learning {out[f'learning_ms/{name}']:.2f} ms",
-              flush=True)
+        done(f"learning_us_per_sgd_step/{name}", 1e3 * out[f"learning_ms/{name}"] / (
+            cfg.update_epochs * cfg.num_minibatches))
+        if profile:
+            done(f"profile/{name}", profile_update(update, ts, es, profile, out_dir or Path(".")))
+    if not brax:
+        return out
     try:
         from bench.ppo_throughput import shim_jax
 
@@ -146,8 +258,8 @@ def measure(smoke: bool, layouts: list[str], reps: int) -> dict[str, Any]:
         benv = brax_wrappers.wrap(brax_envs.get_environment("ant", backend="mjx"), episode_length=1000,
                                   action_repeat=1)
         bstate = jax.jit(benv.reset)(jax.random.split(jax.random.PRNGKey(0), envs))
-        out["brax_training_env_stepping_ms"] = ms(stepping_rate(benv.step, bstate, benv.action_size, envs, steps,
-                                                                reps))
+        done("brax_training_env_stepping_ms", ms(stepping_rate(benv.step, bstate, benv.action_size, envs, steps,
+                                                                reps)))
     except Exception as err:  # noqa: BLE001 - the bench reports what it could not measure
         out["brax_error"] = repr(err)
     return out
@@ -164,6 +276,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--count-ops", action="store_true",
                         help="no timing: instructions per minibatch step of the compiled update, per layout")
     parser.add_argument("--envs", type=int, default=0, help="envs for --count-ops (0 = 2048)")
+    parser.add_argument("--profile", type=int, default=0,
+                        help="trace this many updates per layout: kernel time per phase of the update")
+    parser.add_argument("--no-brax", action="store_true", help="do not step Brax's env (saves its compile)")
     parser.add_argument("--child", default="", help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
     out = Path(args.out)
@@ -175,9 +290,9 @@ def main(argv: list[str] | None = None) -> int:
         (out / "ppo_ops.json").write_text(json.dumps(result, indent=1))
         return 0
     if args.child or not args.xla:
-        result = measure(args.smoke, layouts, reps)
-        (out / f"overhead_{args.child or 'default'}.json").write_text(json.dumps(result, indent=1))
-        print(json.dumps(result, indent=1))
+        path = out / f"overhead_{args.child or 'default'}.json"
+        measure(args.smoke, layouts, reps, args.profile, out / f"trace_{args.child or 'default'}", not args.no_brax,
+                save=lambda result: path.write_text(json.dumps(result, indent=1)))
         return 0
     results: dict[str, Any] = {"date_utc": time.strftime("%Y-%m-%d %H:%M:%S", time.gmtime())}
     for spec in filter(None, args.xla.split(";")):
@@ -185,7 +300,8 @@ def main(argv: list[str] | None = None) -> int:
         env = {**os.environ, "XLA_FLAGS": " ".join(filter(None, [os.environ.get("XLA_FLAGS", ""), flags]))}
         t = time.perf_counter()
         proc = subprocess.run([sys.executable, __file__, "--out", str(out), "--layouts", args.layouts, "--reps",
-                               str(args.reps), "--child", name] + (["--smoke"] if args.smoke else []), env=env)
+                               str(args.reps), "--profile", str(args.profile), "--child", name]
+                              + (["--smoke"] if args.smoke else []) + (["--no-brax"] if args.no_brax else []), env=env)
         path = out / f"overhead_{name}.json"
         results[name] = (json.loads(path.read_text()) if proc.returncode == 0 and path.exists()
                          else {"error": f"exit {proc.returncode}", "xla_flags": env["XLA_FLAGS"]})

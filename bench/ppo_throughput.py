@@ -404,10 +404,19 @@ def main(argv: list[str] | None = None) -> int:
                         help="our main ant run takes the overrides of the variant with the best last eval return "
                              "(added to --ours-extra); every variant's curve is reported")
     parser.add_argument("--skip", default="", help="comma list of parts to skip: ceiling,ours,brax,reach,pick_place")
+    parser.add_argument("--merge", default="",
+                        help="comma list of ppo_throughput.json files of calls on one card (parts of one "
+                             "measurement): write their joint summary and curves to --out, run nothing")
     args = parser.parse_args(argv)
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s: %(message)s")
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
+    if args.merge:
+        results = merge_parts([Path(f) for f in args.merge.split(",") if f])
+        results["plots"] = plot(results, out)
+        (out / "ppo_throughput.json").write_text(json.dumps(results, indent=1, default=float))
+        print(json.dumps(results["summary"], indent=1, default=float))
+        return 0
     runs = Path(args.runs)
     skip = set(filter(None, args.skip.split(",")))
     smoke = args.smoke
@@ -515,6 +524,24 @@ def main(argv: list[str] | None = None) -> int:
     dump(with_plots=True)
     print(json.dumps(summary, indent=1, default=float))
     return 0
+
+
+def merge_parts(paths: list[Path]) -> dict[str, Any]:
+    """One measurement from calls that each ran some parts on the same card (a call holds at most
+    10 minutes): the parts side by side, each call's command kept, and one summary."""
+    parts = [json.loads(path.read_text()) for path in paths]
+    devices = {part["device"] for part in parts}
+    if len(devices) != 1:
+        raise SystemExit(f"--merge: the calls ran on different devices ({', '.join(sorted(devices))}); "
+                         "speeds compare only on one card")
+    merged: dict[str, Any] = {"device": devices.pop(), "date_utc": parts[0]["date_utc"],
+                              "commands": [part["command"] for part in parts], "merged_from": [str(p) for p in paths]}
+    for part in parts:
+        for key, value in part.items():
+            if key not in ("device", "date_utc", "command", "summary", "plots"):
+                merged.setdefault(key, value)
+    merged["summary"] = summarize(merged)
+    return merged
 
 
 def best_variant(results: dict[str, Any]) -> str | None:

@@ -11,25 +11,44 @@ import jax.numpy as jnp
 
 from joshua.train.ppo.networks import gaussian_entropy, gaussian_kl, gaussian_log_prob, tanh_log_det_jacobian
 
+# The minibatch statistics the loss reports, in this order ("loss/kl" too when the batch holds
+# the rollout policy, for the adaptive learning rate).
+STATS = ("loss/policy", "loss/value", "loss/entropy", "loss/approx_kl", "loss/clip_fraction", "policy/std")
+KL_STAT = "loss/kl"
 
-def normalize_advantages(adv: jax.Array, axis_name: str | None = None) -> jax.Array:
-    """Zero mean, unit std over the minibatch (over all devices' shares when sharded)."""
-    mean, sq = jnp.mean(adv), jnp.mean(jnp.square(adv))
+
+def normalize_advantages(adv: jax.Array, axis_name: str | None = None, axis: int | None = None) -> jax.Array:
+    """Zero mean, unit std over the minibatch (over all devices' shares when sharded). `axis`: the
+    minibatches are rows of `adv` stacked on the other axes, each normalised on its own (an epoch
+    does all its minibatches at once, outside the loop of Adam steps)."""
+    keep = axis is not None
+    mean, sq = jnp.mean(adv, axis=axis, keepdims=keep), jnp.mean(jnp.square(adv), axis=axis, keepdims=keep)
     if axis_name is not None:
         mean, sq = jax.lax.pmean((mean, sq), axis_name)
     return (adv - mean) / (jnp.sqrt(jnp.maximum(sq - mean**2, 0.0)) + 1e-8)
 
 
+def policy_loss_terms(ratio: jax.Array, adv: jax.Array, clip_coef: float) -> jax.Array:
+    """Per sample: the clipped surrogate, negated (the loss is its mean)."""
+    return -jnp.minimum(ratio * adv, jnp.clip(ratio, 1 - clip_coef, 1 + clip_coef) * adv)
+
+
+def value_loss_terms(value: jax.Array, old_value: jax.Array, target: jax.Array, clip_coef: float,
+                     clip: bool) -> jax.Array:
+    """Per sample: half the squared error, or CleanRL's clipped form (the loss is its mean)."""
+    unclipped = jnp.square(value - target)
+    if not clip:
+        return 0.5 * unclipped
+    clipped = old_value + jnp.clip(value - old_value, -clip_coef, clip_coef)
+    return 0.5 * jnp.maximum(unclipped, jnp.square(clipped - target))
+
+
 def policy_loss(ratio: jax.Array, adv: jax.Array, clip_coef: float) -> jax.Array:
-    return -jnp.mean(jnp.minimum(ratio * adv, jnp.clip(ratio, 1 - clip_coef, 1 + clip_coef) * adv))
+    return jnp.mean(policy_loss_terms(ratio, adv, clip_coef))
 
 
 def value_loss(value: jax.Array, old_value: jax.Array, target: jax.Array, clip_coef: float, clip: bool) -> jax.Array:
-    unclipped = jnp.square(value - target)
-    if not clip:
-        return 0.5 * jnp.mean(unclipped)
-    clipped = old_value + jnp.clip(value - old_value, -clip_coef, clip_coef)
-    return 0.5 * jnp.mean(jnp.maximum(unclipped, jnp.square(clipped - target)))
+    return jnp.mean(value_loss_terms(value, old_value, target, clip_coef, clip))
 
 
 def ppo_loss(
@@ -95,21 +114,24 @@ def _objective(
     logp = gaussian_log_prob(batch["action"], mean, log_std)
     log_ratio = logp - batch["logp"]
     ratio = jnp.exp(log_ratio)
-    pg = policy_loss(ratio, advantage, clip_coef)
-    vl = value_loss(value, batch["value"], target, clip_coef, clip_vloss)
-    entropy = jnp.mean(_entropy(mean, log_std, batch["action"], squash))
-    loss = pg + vf_coef * vl - ent_coef * entropy
-    stats = {
-        "loss/policy": pg,
-        "loss/value": vl,
-        "loss/entropy": entropy,
-        "loss/approx_kl": jnp.mean((ratio - 1.0) - log_ratio),
-        "loss/clip_fraction": jnp.mean((jnp.abs(ratio - 1.0) > clip_coef).astype(jnp.float32)),
-        "policy/std": jax.lax.stop_gradient(jnp.mean(jnp.exp(log_std))),
-    }
+    sg = jax.lax.stop_gradient
+    per_sample = dict(zip(STATS, (
+        policy_loss_terms(ratio, advantage, clip_coef),
+        value_loss_terms(value, batch["value"], target, clip_coef, clip_vloss),
+        _entropy(mean, log_std, batch["action"], squash),
+        sg((ratio - 1.0) - log_ratio),
+        sg((jnp.abs(ratio - 1.0) > clip_coef).astype(jnp.float32)),
+        sg(jnp.mean(jnp.exp(log_std), axis=-1)),
+    ), strict=True))
     if "old_mean" in batch:  # analytic KL to the pre-update policy (the adaptive learning rate reads it)
-        kl = gaussian_kl(batch["old_mean"], batch["old_log_std"], mean, log_std)
-        stats["loss/kl"] = jax.lax.stop_gradient(jnp.mean(kl))
+        per_sample[KL_STAT] = sg(gaussian_kl(batch["old_mean"], batch["old_log_std"], mean, log_std))
+    # Every mean in one reduction: on a GPU each separate one is a kernel of its own, and a
+    # minibatch step's time is set by its kernel count, not its FLOPs.
+    names = list(per_sample)
+    stacked = jnp.stack([per_sample[name] for name in names], axis=-1)
+    means = jnp.mean(stacked.reshape(-1, len(names)), axis=0)
+    stats = dict(zip(names, means, strict=True))
+    loss = stats["loss/policy"] + vf_coef * stats["loss/value"] - ent_coef * stats["loss/entropy"]
     return loss, stats
 
 

@@ -26,18 +26,15 @@ def collect(
     noise_slice: Callable[[jax.Array], jax.Array] | None = None,
     squash: bool = False,
 ) -> tuple[EnvState, dict[str, jax.Array]]:
-    """Unroll `num_steps` steps of all (local) envs. `noise_slice(key)` may draw the action noise
-    for the global batch and return this device's rows, so results do not depend on the device
-    count. `squash`: the env gets tanh of the sample (tanh_normal policy); the transitions keep the
+    """Unroll `num_steps` steps of all (local) envs. The action noise of the whole unroll is drawn
+    before it, in one call, (num_steps, envs, actions): `noise_slice(key)` may draw it for the global
+    batch and return this device's envs, so results do not depend on the device count. `squash`: the env gets tanh of the sample (tanh_normal policy); the transitions keep the
     sample itself, whose Gaussian log-probability the PPO ratio needs. Returns the last env state and
     time-major transitions."""
     step_fn = jax.vmap(env.step)
 
-    def one(carry: tuple[EnvState, jax.Array], _: None) -> tuple[tuple[EnvState, jax.Array], dict]:
-        state, key = carry
-        key, k = jax.random.split(key)
+    def one(state: EnvState, noise: jax.Array) -> tuple[EnvState, dict]:
         mean, log_std, value = apply_fn(params, normalizer(state.obs))
-        noise = noise_slice(k) if noise_slice is not None else jax.random.normal(k, mean.shape)
         action = mean + jnp.exp(log_std) * noise
         logp = gaussian_log_prob(action, mean, log_std)
         nxt = step_fn(state, env_action(action, squash))
@@ -51,10 +48,12 @@ def collect(
             "truncation": nxt.truncation,
             "metrics": nxt.metrics,
         }
-        return (nxt, key), transition
+        return nxt, transition
 
     env_state = jax.vmap(env.refresh)(env_state)  # new start states for episodes ending in this unroll
-    (env_state, _), traj = jax.lax.scan(one, (env_state, key), None, length=num_steps)
+    noise = (noise_slice(key) if noise_slice is not None
+             else jax.random.normal(key, (num_steps, env_state.obs.shape[0], env.action_size)))
+    env_state, traj = jax.lax.scan(one, env_state, noise)
     return env_state, traj
 
 

@@ -24,7 +24,7 @@ from jax.sharding import PartitionSpec as P
 
 from joshua.envs.core import EnvState, MjxEnv
 from joshua.train.ppo.gae import compute_gae
-from joshua.train.ppo.loss import normalize_advantages, ppo_loss, segment_ppo_loss
+from joshua.train.ppo.loss import KL_STAT, STATS, normalize_advantages, ppo_loss, segment_ppo_loss
 from joshua.train.ppo.networks import DISTRIBUTIONS, ActorCritic, Normalizer
 from joshua.train.ppo.rollout import collect, episode_metrics
 from joshua.train.ppo.schedule import (
@@ -184,6 +184,37 @@ def cut_segments(traj: dict[str, jax.Array], normalizer: Normalizer, last_obs: j
     return data
 
 
+@dataclass(frozen=True)
+class Columns:
+    """Per-sample arrays side by side in one (samples, columns) float32 matrix. An epoch's shuffle is
+    then one gather and a minibatch one slice, where each array would take a kernel of its own."""
+
+    shapes: dict[str, tuple[int, ...]]
+    dtypes: dict[str, Any]
+
+    @classmethod
+    def of(cls, data: dict[str, jax.Array]) -> Columns:
+        return cls({k: v.shape[1:] for k, v in data.items()}, {k: v.dtype for k, v in data.items()})
+
+    def span(self, name: str) -> slice:
+        start = 0
+        for key, shape in self.shapes.items():
+            size = int(np.prod(shape))
+            if key == name:
+                return slice(start, start + size)
+            start += size
+        raise KeyError(name)
+
+    def pack(self, data: dict[str, jax.Array]) -> jax.Array:
+        n = next(iter(data.values())).shape[0]
+        return jnp.concatenate([data[k].reshape(n, -1).astype(jnp.float32) for k in self.shapes], axis=1)
+
+    def unpack(self, rows: jax.Array) -> dict[str, jax.Array]:
+        lead = rows.shape[:-1]
+        return {k: rows[..., self.span(k)].reshape(lead + shape).astype(self.dtypes[k])
+                for k, shape in self.shapes.items()}
+
+
 def make_update(env: MjxEnv, cfg: PPOSettings, mesh: Mesh):
     """(TrainState, EnvState) → (TrainState, EnvState, metrics), jitted and donated."""
     n_dev = mesh.devices.size
@@ -202,26 +233,33 @@ def make_update(env: MjxEnv, cfg: PPOSettings, mesh: Mesh):
     net = cfg.network(env.action_size)
     apply_fn = net.apply
     optimizer = make_optimizer(cfg)
+    # The per-minibatch reductions over devices; with one device there is nothing to reduce (XLA
+    # would still emit a one-member all-reduce, a copy per Adam step).
+    mb_axis = AXIS if n_dev > 1 else None
 
     def noise_slice(key: jax.Array) -> jax.Array:
-        full = jax.random.normal(key, (cfg.num_envs, env.action_size))
-        return jax.lax.dynamic_slice_in_dim(full, jax.lax.axis_index(AXIS) * local_envs, local_envs)
+        full = jax.random.normal(key, (cfg.num_steps, cfg.num_envs, env.action_size))
+        return jax.lax.dynamic_slice_in_dim(full, jax.lax.axis_index(AXIS) * local_envs, local_envs, axis=1)
 
-    def sgd_step(carry: tuple, batch: dict[str, jax.Array], unravel=None) -> tuple[tuple, dict[str, jax.Array]]:
+    stat_names = STATS + ((KL_STAT,) if cfg.adaptive_lr else ())
+
+    def sgd_step(carry: tuple, rows: jax.Array, columns: Columns, unravel=None) -> tuple[tuple, jax.Array]:
         params, opt_state, stop = carry
+        batch = columns.unpack(rows)
         tree = unravel or (lambda p: p)  # flat_params: the loss sees the tree, the step the flat vector  # noqa: E731
         if segment:
             grads, stats = jax.grad(lambda p, *a: segment_ppo_loss(tree(p), *a), has_aux=True)(
-                params, apply_fn, batch, gae, cfg.norm_adv, AXIS, cfg.clip_coef, cfg.clip_vloss, cfg.vf_coef,
+                params, apply_fn, batch, gae, cfg.norm_adv, mb_axis, cfg.clip_coef, cfg.clip_vloss, cfg.vf_coef,
                 cfg.ent_coef, cfg.squash)
         else:
-            if cfg.norm_adv and not cfg.norm_adv_batch:
-                batch = {**batch, "advantage": normalize_advantages(batch["advantage"], AXIS)}
             grads, stats = jax.grad(lambda p, *a: ppo_loss(tree(p), *a), has_aux=True)(
                 params, apply_fn, batch, cfg.clip_coef, cfg.clip_vloss, cfg.vf_coef, cfg.ent_coef, cfg.squash)
-        grads, stats = jax.lax.pmean((grads, stats), AXIS)
+        stats = jnp.stack([stats[name] for name in stat_names])  # one vector: one all-reduce, one output
+        if mb_axis:
+            grads, stats = jax.lax.pmean((grads, stats), mb_axis)
         if cfg.adaptive_lr:  # rsl_rl: this minibatch's KL sets the rate of its own step
-            lr = adaptive_learning_rate(current_learning_rate(opt_state), stats["loss/kl"], cfg.desired_kl,
+            lr = adaptive_learning_rate(current_learning_rate(opt_state), stats[stat_names.index(KL_STAT)],
+                                        cfg.desired_kl,
                                         cfg.min_learning_rate, cfg.max_learning_rate)
             opt_state = with_learning_rate(opt_state, lr)
         updates, new_opt_state = optimizer.update(grads, opt_state, params)
@@ -230,19 +268,21 @@ def make_update(env: MjxEnv, cfg: PPOSettings, mesh: Mesh):
             keep = ~stop
             new_params = jax.tree.map(lambda n, o: jnp.where(keep, n, o), new_params, params)
             new_opt_state = jax.tree.map(lambda n, o: jnp.where(keep, n, o), new_opt_state, opt_state)
-            stop = stop | (stats["loss/approx_kl"] > cfg.target_kl)
+            stop = stop | (stats[stat_names.index("loss/approx_kl")] > cfg.target_kl)
         return (new_params, new_opt_state, stop), stats
 
     def gae(rewards, values, bootstrap, dones, truncations):
         return compute_gae(rewards * cfg.reward_scale, values, bootstrap, dones, truncations, cfg.gamma,
                            cfg.gae_lambda)
 
-    def epoch(carry: tuple, key: jax.Array, data: dict[str, jax.Array], unravel=None) -> tuple[tuple, dict]:
+    def epoch(carry: tuple, key: jax.Array, packed: jax.Array, columns: Columns, unravel=None
+              ) -> tuple[tuple, jax.Array]:
         perm = jax.random.permutation(key, local_batch)
-        shuffled = jax.tree.map(
-            lambda x: x[perm].reshape((cfg.num_minibatches, -1) + x.shape[1:]), data
-        )
-        return jax.lax.scan(partial(sgd_step, unravel=unravel), carry, shuffled)
+        shuffled = packed[perm].reshape((cfg.num_minibatches, -1, packed.shape[-1]))
+        if cfg.norm_adv and not cfg.norm_adv_batch and not segment:  # per minibatch, all at once
+            adv = columns.span("advantage")
+            shuffled = shuffled.at[..., adv].set(normalize_advantages(shuffled[..., adv], mb_axis, axis=1))
+        return jax.lax.scan(partial(sgd_step, columns=columns, unravel=unravel), carry, shuffled)
 
     def update(ts: TrainState, env_state: EnvState) -> tuple[TrainState, EnvState, dict[str, jax.Array]]:
         key, roll_key, perm_key = jax.random.split(ts.key, 3)
@@ -273,13 +313,15 @@ def make_update(env: MjxEnv, cfg: PPOSettings, mesh: Mesh):
         perm_key = jax.random.fold_in(perm_key, jax.lax.axis_index(AXIS))
         params, unravel = ravel_pytree(ts.params) if cfg.flat_params else (ts.params, None)
         carry = (params, ts.opt_state, jnp.zeros((), bool))
+        columns = Columns.of(data)
         (params, opt_state, _), stats = jax.lax.scan(
-            partial(epoch, data=data, unravel=unravel), carry, jax.random.split(perm_key, cfg.update_epochs)
+            partial(epoch, packed=columns.pack(data), columns=columns, unravel=unravel), carry,
+            jax.random.split(perm_key, cfg.update_epochs)
         )
         if unravel is not None:
             params = unravel(params)
         metrics = episode_metrics(traj, AXIS)
-        metrics.update(jax.tree.map(jnp.mean, stats))
+        metrics.update(zip(stat_names, jnp.mean(stats.reshape(-1, len(stat_names)), axis=0), strict=True))
         if cfg.adaptive_lr:
             metrics["learning_rate"] = current_learning_rate(opt_state)
         new_ts = TrainState(
