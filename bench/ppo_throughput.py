@@ -10,6 +10,7 @@ reports what it finished) and curve PNGs at the end:
 
     python bench/ppo_throughput.py --out outputs/bench_ppo            # GPU: full run
     python bench/ppo_throughput.py --smoke --out /tmp/bench_smoke     # CPU: tiny, checks the code
+    python bench/ppo_throughput.py --merge a.json,b.json --out DIR    # parts run in calls on one card
 
 Brax 0.14 calls `jax.device_put_replicated` / `device_put_sharded`, which JAX 0.12 removed; a
 shim that stacks leaves along a new leading device axis stands in for them when missing.

@@ -32,4 +32,5 @@ backend:
   policy_distribution: gaussian  # or tanh_normal (Brax's squashed Gaussian with a per-state std)
   target_kl: 0.0                # 0 = no early stop
   init_log_std: 0.0
+  network_init: orthogonal      # CleanRL's initial weights; lecun_uniform: Brax's
   eval_envs: 0                  # >0: deterministic evaluation episodes at each log

@@ -105,3 +105,28 @@ def test_stacked_trunks_compute_the_two_separate_mlps():
     numpy_net = NumpyActorCritic(jax.device_get(as_stacked), {"hidden_sizes": [16, 8], "activation": "swish"})
     for a, b in zip(stacked.apply(as_stacked, obs), numpy_net(np.asarray(obs)), strict=True):
         np.testing.assert_allclose(a, b, rtol=1e-5, atol=1e-5)
+
+
+@pytest.mark.parametrize("stacked", [False, True])
+def test_network_init_orthogonal_or_brax_lecun_uniform(stacked):
+    """CleanRL's init: orthogonal hidden kernels (gain √2) and a policy head scaled to 0.01. Brax's:
+    lecun_uniform everywhere, heads too, i.e. uniform within ±√(3 / fan_in)."""
+    obs = jnp.zeros((1, 64))
+    cleanrl = ActorCritic(4, (128, 128), stacked=stacked).init(jax.random.PRNGKey(0), obs)["params"]
+    brax = ActorCritic(4, (128, 128), stacked=stacked, weight_init="lecun_uniform").init(jax.random.PRNGKey(0), obs)["params"]
+    hidden = (lambda p: p["trunks"]["Dense_1"]["kernel"][0]) if stacked else (lambda p: p["actor"]["Dense_1"]["kernel"])
+    w = np.asarray(hidden(cleanrl))
+    np.testing.assert_allclose(w.T @ w, 2.0 * np.eye(128), atol=1e-4)  # orthogonal, gain √2
+    assert np.abs(np.asarray(cleanrl["Dense_0"]["kernel"])).max() < 0.01  # the policy head
+    for kernel, fan_in in ((hidden(brax), 128), (brax["Dense_0"]["kernel"], 128), (brax["Dense_1"]["kernel"], 128)):
+        k = np.asarray(kernel)
+        bound = math.sqrt(3.0 / fan_in)
+        assert np.abs(k).max() <= bound and np.abs(k).max() > 0.9 * bound
+        assert np.var(k) == pytest.approx(1.0 / fan_in, rel=0.15)
+
+
+def test_network_init_unknown_name_is_a_clear_error():
+    from joshua.train.ppo.update import PPOSettings
+
+    with pytest.raises(ValueError, match="network_init 'xavier': allowed orthogonal, lecun_uniform"):
+        PPOSettings(network_init="xavier")

@@ -20,19 +20,26 @@ DISTRIBUTIONS = ("gaussian", "tanh_normal")
 MIN_STD = 0.001  # Brax's NormalTanhDistribution min_std
 
 
-def _dense(size: int, gain: float) -> nn.Dense:
-    return nn.Dense(size, kernel_init=nn.initializers.orthogonal(gain), bias_init=nn.initializers.zeros)
+INITS = ("orthogonal", "lecun_uniform")
+
+
+def _dense(size: int, gain: float, init: str = "orthogonal") -> nn.Dense:
+    """CleanRL's orthogonal init with this layer's gain, or Brax's lecun_uniform (no gain: Brax
+    initialises every layer, heads too, the same way)."""
+    kernel = nn.initializers.orthogonal(gain) if init == "orthogonal" else nn.initializers.lecun_uniform()
+    return nn.Dense(size, kernel_init=kernel, bias_init=nn.initializers.zeros)
 
 
 class MLP(nn.Module):
     hidden_sizes: Sequence[int]
     activation: str = "relu"
+    weight_init: str = "orthogonal"
 
     @nn.compact
     def __call__(self, x: jax.Array) -> jax.Array:
         act = ACTIVATIONS[self.activation]
         for size in self.hidden_sizes:
-            x = act(_dense(size, math.sqrt(2))(x))
+            x = act(_dense(size, math.sqrt(2), self.weight_init)(x))
         return x
 
 
@@ -45,7 +52,7 @@ TwinMLP = nn.vmap(MLP, variable_axes={"params": 0}, split_rngs={"params": True},
 # Network settings a checkpoint's metadata may lack, at the values the checkpoints written before
 # each setting existed were trained with.
 OLDER_CHECKPOINT_NETWORK = {"activation": "relu", "shared_backbone": False, "init_log_std": 0.0,
-                            "policy_distribution": "gaussian", "stacked_trunks": False}
+                            "policy_distribution": "gaussian", "stacked_trunks": False, "network_init": "orthogonal"}
 
 
 class ActorCritic(nn.Module):
@@ -60,6 +67,7 @@ class ActorCritic(nn.Module):
     init_log_std: float = 0.0
     distribution: str = "gaussian"
     stacked: bool = False
+    weight_init: str = "orthogonal"   # network_init: "orthogonal" (CleanRL) or "lecun_uniform" (Brax)
 
     @classmethod
     def from_metadata(cls, action_size: int, network: dict) -> ActorCritic:
@@ -67,22 +75,22 @@ class ActorCritic(nn.Module):
         later keys and get the layouts they were trained with."""
         n = {**OLDER_CHECKPOINT_NETWORK, **network}
         return cls(action_size, tuple(n["hidden_sizes"]), n["activation"], n["shared_backbone"], n["init_log_std"],
-                   n["policy_distribution"], n["stacked_trunks"])
+                   n["policy_distribution"], n["stacked_trunks"], n["network_init"])
 
     @nn.compact
     def __call__(self, obs: jax.Array) -> tuple[jax.Array, jax.Array, jax.Array]:
         if self.shared_backbone:
-            trunk = MLP(self.hidden_sizes, self.activation, name="trunk")(obs)
+            trunk = MLP(self.hidden_sizes, self.activation, self.weight_init, name="trunk")(obs)
             pi, vf = trunk, trunk
         elif self.stacked:
-            pi, vf = TwinMLP(self.hidden_sizes, self.activation, name="trunks")(obs)
+            pi, vf = TwinMLP(self.hidden_sizes, self.activation, self.weight_init, name="trunks")(obs)
         else:
-            pi = MLP(self.hidden_sizes, self.activation, name="actor")(obs)
-            vf = MLP(self.hidden_sizes, self.activation, name="critic")(obs)
+            pi = MLP(self.hidden_sizes, self.activation, self.weight_init, name="actor")(obs)
+            vf = MLP(self.hidden_sizes, self.activation, self.weight_init, name="critic")(obs)
         squash = self.distribution == "tanh_normal"
         # the policy head first (Dense_0), the value head second (Dense_1): PPO_POLICY reads them by name
-        head = _dense((2 if squash else 1) * self.action_size, 0.01)(pi)
-        value = _dense(1, 1.0)(vf)[..., 0]
+        head = _dense((2 if squash else 1) * self.action_size, 0.01, self.weight_init)(pi)
+        value = _dense(1, 1.0, self.weight_init)(vf)[..., 0]
         if squash:  # [mean | raw scale]
             mean, raw_scale = jnp.split(head, 2, axis=-1)
             return mean, jnp.log(nn.softplus(raw_scale) + MIN_STD), value

@@ -25,7 +25,7 @@ from jax.sharding import PartitionSpec as P
 from joshua.envs.core import EnvState, MjxEnv
 from joshua.train.ppo.gae import compute_gae
 from joshua.train.ppo.loss import KL_STAT, STATS, normalize_advantages, ppo_loss, segment_ppo_loss
-from joshua.train.ppo.networks import DISTRIBUTIONS, ActorCritic, Normalizer
+from joshua.train.ppo.networks import DISTRIBUTIONS, INITS, ActorCritic, Normalizer
 from joshua.train.ppo.rollout import collect, episode_metrics
 from joshua.train.ppo.schedule import (
     SCHEDULES,
@@ -75,6 +75,7 @@ class PPOSettings:
     policy_distribution: str = "gaussian"  # or "tanh_normal" (Brax's policy, joshua/train/ppo/networks.py)
     stacked_trunks: bool = True           # actor and critic trunks as one stacked MLP (networks.ActorCritic)
     flat_params: bool = True              # the minibatch steps carry parameters as one flat vector
+    network_init: str = "orthogonal"      # or "lecun_uniform" (Brax's initial weights)
 
 
     def __post_init__(self) -> None:
@@ -85,6 +86,8 @@ class PPOSettings:
         if self.policy_distribution not in DISTRIBUTIONS:
             raise ValueError(f"ai.training.ppo.policy_distribution {self.policy_distribution!r}: allowed "
                              f"{', '.join(DISTRIBUTIONS)}")
+        if self.network_init not in INITS:
+            raise ValueError(f"ai.training.ppo.network_init {self.network_init!r}: allowed {', '.join(INITS)}")
         if self.segment_length and self.num_steps % self.segment_length:
             raise ValueError(f"ai.training.ppo.segment_length = {self.segment_length} must divide "
                              f"num_steps = {self.num_steps}")
@@ -110,7 +113,7 @@ class PPOSettings:
 
     def network(self, action_size: int) -> ActorCritic:
         return ActorCritic(action_size, tuple(self.hidden_sizes), self.activation, self.shared_backbone,
-                           self.init_log_std, self.policy_distribution, self.stacked_trunks)
+                           self.init_log_std, self.policy_distribution, self.stacked_trunks, self.network_init)
 
 
 @struct.dataclass
