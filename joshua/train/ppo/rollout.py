@@ -28,9 +28,10 @@ def collect(
 ) -> tuple[EnvState, dict[str, jax.Array]]:
     """Unroll `num_steps` steps of all (local) envs. The action noise of the whole unroll is drawn
     before it, in one call, (num_steps, envs, actions): `noise_slice(key)` may draw it for the global
-    batch and return this device's envs, so results do not depend on the device count. `squash`: the env gets tanh of the sample (tanh_normal policy); the transitions keep the
-    sample itself, whose Gaussian log-probability the PPO ratio needs. Returns the last env state and
-    time-major transitions."""
+    batch and return this device's envs, so results do not depend on the device count. `squash`:
+    the env gets tanh of the sample (tanh_normal policy); the transitions keep the sample itself,
+    whose Gaussian log-probability the PPO ratio needs. Returns the last env state and time-major
+    transitions."""
     step_fn = jax.vmap(env.step)
 
     def one(state: EnvState, noise: jax.Array) -> tuple[EnvState, dict]:

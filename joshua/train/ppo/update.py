@@ -262,8 +262,7 @@ def make_update(env: MjxEnv, cfg: PPOSettings, mesh: Mesh):
             grads, stats = jax.lax.pmean((grads, stats), mb_axis)
         if cfg.adaptive_lr:  # rsl_rl: this minibatch's KL sets the rate of its own step
             lr = adaptive_learning_rate(current_learning_rate(opt_state), stats[stat_names.index(KL_STAT)],
-                                        cfg.desired_kl,
-                                        cfg.min_learning_rate, cfg.max_learning_rate)
+                                        cfg.desired_kl, cfg.min_learning_rate, cfg.max_learning_rate)
             opt_state = with_learning_rate(opt_state, lr)
         updates, new_opt_state = optimizer.update(grads, opt_state, params)
         new_params = optax.apply_updates(params, updates)
