@@ -226,7 +226,7 @@ class _Budget(Exception):
 
 
 def run_brax(num_timesteps: int, num_evals: int, budget_s: float, num_envs: int, batch_size: int,
-             minibatches: int, unroll: int, eval_envs: int, on_progress=None) -> dict[str, Any]:
+             minibatches: int, unroll: int, eval_envs: int, on_progress=None, seed: int = 0) -> dict[str, Any]:
     shim_jax()
     import flax.linen as nn
     from brax import envs
@@ -271,7 +271,7 @@ def run_brax(num_timesteps: int, num_evals: int, budget_s: float, num_envs: int,
             batch_size=batch_size,
             num_eval_envs=eval_envs,
             deterministic_eval=True,
-            seed=0,
+            seed=seed,
             network_factory=partial(ppo_networks.make_ppo_networks,
                                     policy_hidden_layer_sizes=tuple(SHARED["hidden"]),
                                     value_hidden_layer_sizes=tuple(SHARED["hidden"]),
@@ -334,15 +334,16 @@ def plot(results: dict[str, Any], out: Path) -> list[str]:
     import matplotlib.pyplot as plt
 
     written = []
-    ours, brax = results.get("ours_ant", {}), results.get("brax_ant", {})
-    if ours or brax:
+    if any(name.startswith(("ours_ant", "brax_ant")) for name in results):
         fig, ax = plt.subplots(figsize=(6, 4))
-        if ours:
-            h = [r for r in ours["history"] if "eval/episode_return" in r]
-            ax.plot([r["env_steps"] / 1e6 for r in h], [r["eval/episode_return"] for r in h], "o-", label="ours (eval)")
-        if brax:
-            h = [r for r in brax["history"] if "eval/episode_reward" in r]
-            ax.plot([r["env_steps"] / 1e6 for r in h], [r["eval/episode_reward"] for r in h], "s-", label="Brax PPO (eval)")
+        for side, metric, style, label in (("ours", "eval/episode_return", "o-", "ours (eval)"),
+                                           ("brax", "eval/episode_reward", "s-", "Brax PPO (eval)")):
+            side_runs = [run for name, run in sorted(results.items())
+                     if name == f"{side}_ant" or name.startswith(f"{side}_ant_seed")]
+            for i, run in enumerate(side_runs):  # seed 0 solid, further seeds (--seeds) fainter
+                h = [r for r in run.get("history", []) if metric in r]
+                ax.plot([r["env_steps"] / 1e6 for r in h], [r[metric] for r in h], style, alpha=1.0 if i == 0 else 0.4,
+                        color="C0" if side == "ours" else "C1", label=label if i == 0 else None)
         ax.set_xlabel("env steps (M)")
         ax.set_ylabel("ant eval return (1000-step episode)")
         ax.set_title(f"ant, 2048 envs, 256-256 — {results['device']}")
@@ -404,6 +405,10 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--main-from-best-variant", action="store_true",
                         help="our main ant run takes the overrides of the variant with the best last eval return "
                              "(added to --ours-extra); every variant's curve is reported")
+    parser.add_argument("--seeds", default="0",
+                        help="comma list of seeds: an ant run per side for each (one seed cannot settle a return "
+                             "difference of a few %%); seed 0's runs are ours_ant / brax_ant, seed k's "
+                             "ours_ant_seedk / brax_ant_seedk, so --merge joins seeds run in separate calls")
     parser.add_argument("--skip", default="", help="comma list of parts to skip: ceiling,ours,brax,reach,pick_place")
     parser.add_argument("--merge", default="",
                         help="comma list of ppo_throughput.json files of calls on one card (parts of one "
@@ -420,6 +425,7 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     runs = Path(args.runs)
     skip = set(filter(None, args.skip.split(",")))
+    seeds = [int(seed) for seed in args.seeds.split(",") if seed]
     smoke = args.smoke
     n_envs = 16 if smoke else (args.envs or SHARED["num_envs"])
     results: dict[str, Any] = {
@@ -476,32 +482,36 @@ def main(argv: list[str] | None = None) -> int:
             results[f"variant_{name}"] = {"overrides": extra, "error": repr(err), "history": []}
         dump()
     if "ours" not in skip:
-        log.info("(b) ours, ant")
-        ov = ours_overrides("ant", n_envs, unroll, 2 * per_update if smoke else args.ant_steps, log_interval,
-                            8 if smoke else 128, args.ant_budget, runs / "ours_ant", shared=True)
-        if smoke:
-            ov += [f"backend.num_minibatches={minibatches}", "ai.training.task.episode_length=20"]
-        ov += [f"+ai.training.task.solver.unroll_substeps={unroll_best}"]
         extra = args.ours_extra
         if args.main_from_best_variant and (best := best_variant(results)):
             log.info("main run takes variant %s: %s", best, results[best]["overrides"])
             extra = ",".join(filter(None, [extra, results[best]["overrides"]]))
-        ov += list(filter(None, extra.split(",")))
-        results["ours_ant"] = {"overrides": extra, **run_ours(ov)}
-        dump(with_plots=True)
+        # later seeds reuse the first one's compiled update (one per process and settings)
+        for seed in seeds:
+            name = "ours_ant" + (f"_seed{seed}" if seed else "")
+            log.info("(b) ours, ant, seed %d", seed)
+            ov = ours_overrides("ant", n_envs, unroll, 2 * per_update if smoke else args.ant_steps, log_interval,
+                                8 if smoke else 128, args.ant_budget, runs / name, shared=True)
+            if smoke:
+                ov += [f"backend.num_minibatches={minibatches}", "ai.training.task.episode_length=20"]
+            ov += [f"+ai.training.task.solver.unroll_substeps={unroll_best}", f"seed={seed}"]
+            results[name] = {"overrides": extra, **run_ours(ov + list(filter(None, extra.split(","))))}
+            dump(with_plots=True)
     if "brax" not in skip:
         log.info("(c) Brax, ant")
         steps = int(results.get("ours_ant", {}).get("env_steps", 0) or args.ant_steps)
-        try:
-            results["brax_ant"] = run_brax(
-                steps, 3 if smoke else args.evals, args.brax_budget or args.ant_budget, n_envs, brax_batch, minibatches,
-                5, 8 if smoke else 128, on_progress=lambda part: (results.__setitem__("brax_ant", part), dump()),
-            )
-        except Exception as err:  # noqa: BLE001
-            log.exception("brax failed")
-            results["brax_ant"] = {"error": repr(err), "history": []}
-        results["summary"] = summarize(results)
-        dump(with_plots=True)
+        for seed in seeds:
+            name = "brax_ant" + (f"_seed{seed}" if seed else "")
+            try:
+                results[name] = run_brax(
+                    steps, 3 if smoke else args.evals, args.brax_budget or args.ant_budget, n_envs, brax_batch,
+                    minibatches, 5, 8 if smoke else 128, seed=seed,
+                    on_progress=lambda part, name=name: (results.__setitem__(name, part), dump()))
+            except Exception as err:  # noqa: BLE001
+                log.exception("brax failed")
+                results[name] = {"error": repr(err), "history": []}
+            results["summary"] = summarize(results)
+            dump(with_plots=True)
     for task in ("reach", "pick_place"):
         if task in skip:
             continue
@@ -576,6 +586,13 @@ def summarize(r: dict[str, Any]) -> dict[str, Any]:
         s["ours_final_eval"] = {"env_steps": oe[-1]["env_steps"], "return": oe[-1]["eval/episode_return"]}
     if be:
         s["brax_final_eval"] = {"env_steps": be[-1]["env_steps"], "return": be[-1]["eval/episode_reward"]}
+    finals = {side: [(h[-1]["env_steps"], h[-1][metric]) for name, run in sorted(r.items())
+                     if name == f"{side}_ant" or name.startswith(f"{side}_ant_seed")
+                     for h in [[x for x in run.get("history", []) if metric in x]] if h]
+              for side, metric in (("ours", "eval/episode_return"), ("brax", "eval/episode_reward"))}
+    if max(len(v) for v in finals.values()) > 1:  # --seeds: each run's last evaluation, and their mean
+        s["final_eval_by_seed"] = {side: {"runs": v, "mean_return": statistics.mean(x[1] for x in v)}
+                                   for side, v in finals.items() if v}
     for name, run in r.items():  # variants: eval return at each logged step, and steady speed
         if name.startswith("variant_") and run.get("history"):
             s[name] = {"overrides": run["overrides"], "sps": run["train_sps_steady_median"],
