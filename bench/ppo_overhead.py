@@ -8,6 +8,7 @@ flag set too, so a flag that speeds up the physics shows on both sides.
         --xla "default=;cmdbuf_while=--xla_gpu_enable_command_buffer=FUSION,CUBLAS,CUBLASLT,CUSTOM_CALL,CUDNN,CONDITIONAL,WHILE"
     python bench/ppo_overhead.py --smoke --out /tmp/overhead     # CPU: tiny, checks the code
     python bench/ppo_overhead.py --count-ops --envs 256 --out /tmp/ops   # instructions per Adam step, any device
+    python bench/ppo_overhead.py --layouts stacked_flat --profile 1 --no-brax --out /tmp/prof  # kernels by phase
 """
 
 from __future__ import annotations
