@@ -25,6 +25,8 @@ from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 # layouts: PPOSettings fields per variant (the first is the reference)
@@ -121,10 +123,17 @@ def summarize_trace(events: list[dict], phases: dict[str, str], updates: int) ->
         "span_ms": span / 1e3 / updates,
         "busy_ms": busy / 1e3 / updates,
         "kernels": len(kernels) / updates,
-        "phases": {phase: {"kernels": n / updates, "ms": t / 1e3 / updates}
+        # per iteration of the innermost loop: "entry>4>32" → per Adam step (4 × 32 a update)
+        "phases": {phase: {"kernels": n / updates, "ms": t / 1e3 / updates,
+                           "kernels_per_iteration": n / updates / _iterations(phase)}
                    for phase, (n, t) in sorted(per_phase.items(), key=lambda kv: -kv[1][1])},
         "top_kernels_ms": [[phase, name, t / 1e3 / updates] for (phase, name), t in top],
     }
+
+
+def _iterations(phase: str) -> int:
+    """How often a phase's body runs per update: the product of its loops' trip counts."""
+    return int(np.prod([int(part) for part in phase.split(">") if part.isdigit()] or [1]))
 
 
 def profile_update(update, train_state, env_state, updates: int, out: Path) -> dict[str, Any]:
