@@ -52,25 +52,42 @@ def update_rate(update, train_state, env_state, env_steps: int, reps: int) -> tu
     return env_steps / statistics.median(times[2:]), train_state, env_state
 
 
+def hlo_computations(hlo_text: str) -> tuple[str | None, dict[str, list[str]]]:
+    """Compiled HLO text → (the entry computation's name, {computation: its instruction lines})."""
+    entry, bodies, current = None, {}, None
+    for line in hlo_text.splitlines():
+        if head := re.match(r"^(?:ENTRY )?%?(\S+) .*\{\s*$", line):
+            current = bodies.setdefault(head.group(1), [])
+            if line.startswith("ENTRY"):
+                entry = head.group(1)
+        elif line.startswith("}"):
+            current = None
+        elif current is not None and " = " in line:
+            current.append(line)
+    return entry, bodies
+
+
+def trip_count(while_line: str) -> int | None:
+    """The known trip count XLA wrote on a while instruction (a scan's length), if any."""
+    trip = re.search(r"known_trip_count[^0-9]*(\d+)", while_line)
+    return int(trip.group(1)) if trip else None
+
+
 def hlo_phases(hlo_text: str) -> dict[str, str]:
     """Instruction name → the while loops around it, as their trip counts from the entry ("entry",
     "entry>80" for the rollout's scan, "entry>4>32" for the minibatch steps): a profile's kernels name
     the instruction they run, and this says which part of the update each belongs to."""
+    entry, bodies = hlo_computations(hlo_text)
     owner: dict[str, str] = {}
-    parent: dict[str, tuple[str, str]] = {}
-    current = None
-    for line in hlo_text.splitlines():
-        if head := re.match(r"^(?:ENTRY )?%?(\S+) .*\{\s*$", line):
-            current = head.group(1)
-            if line.startswith("ENTRY"):
-                parent[current] = ("", "entry")
-        elif line.startswith("}"):
-            current = None
-        elif current is not None and (name := re.match(r"\s*(?:ROOT )?%?([\w.\-]+) = ", line)):
+    parent: dict[str, tuple[str, str]] = {entry: ("", "entry")} if entry else {}
+    for current, lines in bodies.items():
+        for line in lines:
+            if not (name := re.match(r"\s*(?:ROOT )?%?([\w.\-]+) = ", line)):
+                continue
             owner[name.group(1)] = current
             if loop := re.search(r"while\(.*condition=%?([\w.\-]+), body=%?([\w.\-]+)", line):
-                trip = re.search(r"known_trip_count[^0-9]*(\d+)", line)
-                parent[loop.group(2)] = (current, trip.group(1) if trip else "while")
+                trip = trip_count(line)
+                parent[loop.group(2)] = (current, "while" if trip is None else str(trip))
                 parent[loop.group(1)] = (current, "cond")
             for callee in re.findall(r"(?:calls|to_apply|branch_computations|true_computation|false_computation)"
                                      r"=\{?%?([\w.\-]+)", line):
@@ -175,23 +192,14 @@ def bench_setup(smoke: bool, envs: int = 0):
 def loop_body_sizes(hlo_text: str) -> list[tuple[int, int]]:
     """(trip count, instructions) of every while loop in compiled HLO text, counting what becomes
     work (fusions, matmuls, copies, ...), not tuples, parameters, constants or bitcasts."""
-    bodies: dict[str, list[str]] = {}
-    current = None
-    for line in hlo_text.splitlines():
-        if head := re.match(r"^(?:ENTRY )?%?(\S+) .*\{\s*$", line):
-            current = bodies.setdefault(head.group(1), [])
-        elif line.startswith("}"):
-            current = None
-        elif current is not None and " = " in line:
-            current.append(line)
+    _, bodies = hlo_computations(hlo_text)
     free = ("parameter(", "get-tuple-element(", "tuple(", "bitcast(", "constant(", "after-all(")
     sizes = []
     for lines in bodies.values():
         for line in lines:
             if (loop := re.search(r"while\(.*body=%?([\w.\-]+)", line)) and loop.group(1) in bodies:
-                trip = re.search(r'known_trip_count[^0-9]*(\d+)', line)
                 work = [op for op in bodies[loop.group(1)] if not any(f in op for f in free)]
-                sizes.append((int(trip.group(1)) if trip else -1, len(work)))
+                sizes.append((-1 if (trip := trip_count(line)) is None else trip, len(work)))
     return sorted(sizes)
 
 

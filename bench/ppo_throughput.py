@@ -327,6 +327,11 @@ def equivalence(steps: int = 5) -> dict[str, Any]:
 # ---------------------------------------------------------------------------------------------
 # plots
 # ---------------------------------------------------------------------------------------------
+def side_runs(results: dict[str, Any], side: str) -> list[dict[str, Any]]:
+    """One side's ant runs ("ours" or "brax"), seed 0 (`{side}_ant`) first, then `{side}_ant_seedK`."""
+    return [run for name, run in sorted(results.items()) if name == f"{side}_ant" or name.startswith(f"{side}_ant_seed")]
+
+
 def plot(results: dict[str, Any], out: Path) -> list[str]:
     import matplotlib
 
@@ -334,13 +339,11 @@ def plot(results: dict[str, Any], out: Path) -> list[str]:
     import matplotlib.pyplot as plt
 
     written = []
-    if any(name.startswith(("ours_ant", "brax_ant")) for name in results):
+    if side_runs(results, "ours") or side_runs(results, "brax"):
         fig, ax = plt.subplots(figsize=(6, 4))
         for side, metric, style, label in (("ours", "eval/episode_return", "o-", "ours (eval)"),
                                            ("brax", "eval/episode_reward", "s-", "Brax PPO (eval)")):
-            side_runs = [run for name, run in sorted(results.items())
-                     if name == f"{side}_ant" or name.startswith(f"{side}_ant_seed")]
-            for i, run in enumerate(side_runs):  # seed 0 solid, further seeds (--seeds) fainter
+            for i, run in enumerate(side_runs(results, side)):  # seed 0 solid, further seeds (--seeds) fainter
                 h = [r for r in run.get("history", []) if metric in r]
                 ax.plot([r["env_steps"] / 1e6 for r in h], [r[metric] for r in h], style, alpha=1.0 if i == 0 else 0.4,
                         color="C0" if side == "ours" else "C1", label=label if i == 0 else None)
@@ -586,8 +589,7 @@ def summarize(r: dict[str, Any]) -> dict[str, Any]:
         s["ours_final_eval"] = {"env_steps": oe[-1]["env_steps"], "return": oe[-1]["eval/episode_return"]}
     if be:
         s["brax_final_eval"] = {"env_steps": be[-1]["env_steps"], "return": be[-1]["eval/episode_reward"]}
-    finals = {side: [(h[-1]["env_steps"], h[-1][metric]) for name, run in sorted(r.items())
-                     if name == f"{side}_ant" or name.startswith(f"{side}_ant_seed")
+    finals = {side: [(h[-1]["env_steps"], h[-1][metric]) for run in side_runs(r, side)
                      for h in [[x for x in run.get("history", []) if metric in x]] if h]
               for side, metric in (("ours", "eval/episode_return"), ("brax", "eval/episode_reward"))}
     if max(len(v) for v in finals.values()) > 1:  # --seeds: each run's last evaluation, and their mean
