@@ -218,6 +218,60 @@ def run_ours(overrides: list[str]) -> dict[str, Any]:
     }
 
 
+def run_ours_seeds(overrides: list[str], seeds: list[int], budget_s: float) -> dict[str, Any]:
+    """Our PPO for several seeds at once: one update vmapped over the seeds (`make_update(seeds=)`),
+    evaluated as the trainer evaluates (128 deterministic episodes per seed at each log). One run's
+    kernels leave an H100 mostly idle, so N seeds cost far less than N runs; their speed is not one
+    run's speed (`aggregate_sps` counts all seeds' steps). Each seed's curve, and their mean per log."""
+    from joshua.config.compose import compose_system_config
+    from joshua.envs import make_env
+    from joshua.train.ppo.rollout import evaluate
+    from joshua.train.ppo.update import init_train_states, make_mesh, make_update, replicate, reset_envs
+    from joshua.train.trainer import ppo_settings
+
+    tc = compose_system_config("train", overrides).ai.training
+    cfg = ppo_settings(tc.ppo)
+    env, mesh = make_env(tc.task), make_mesh()
+    update = make_update(env, cfg, mesh, seeds=len(seeds))
+    net = cfg.network(env.action_size)
+    evaluate_all = jax.jit(jax.vmap(lambda p, n, k: evaluate(env, net.apply, p, n, k, cfg.eval_envs, cfg.squash)))
+    state = init_train_states(env, cfg, seeds)
+    env_state = reset_envs(env, jax.vmap(lambda k: jax.random.fold_in(k, 0))(state.key), cfg.num_envs, mesh)
+    state = replicate(state, mesh)
+    log_every = max(1, int(tc.log_interval or 10))
+    runs: dict[str, list[dict[str, float]]] = {str(seed): [] for seed in seeds}
+    t0 = time.perf_counter()
+    t_log, steps_log, steady = t0, 0, []
+    for u in range(cfg.num_updates):
+        state, env_state, metrics = update(state, env_state)
+        done = u + 1
+        if u == 0:  # the first window holds the compile
+            jax.block_until_ready(metrics)
+            t_log, steps_log = time.perf_counter(), done * cfg.batch_size
+        if done % log_every and done != cfg.num_updates:
+            continue
+        metrics = jax.device_get(metrics)
+        now, steps = time.perf_counter(), done * cfg.batch_size
+        sps = len(seeds) * (steps - steps_log) / max(now - t_log, 1e-9)
+        steady.append(sps)
+        keys = jnp.stack([jax.random.fold_in(jax.random.PRNGKey(seed + 1), done) for seed in seeds])
+        evals = jax.device_get(evaluate_all(state.params, state.normalizer, keys))
+        t_log, steps_log = time.perf_counter(), steps
+        for i, seed in enumerate(seeds):
+            row = {k: float(np.asarray(v)[i]) for k, v in {**metrics, **evals}.items()}
+            runs[str(seed)].append({**row, "env_steps": float(steps), "aggregate_sps": sps})
+        log.info("seeds %s, %d steps: eval %s, %.0f env-steps/s (all seeds)", seeds, steps,
+                 [round(float(r), 1) for r in evals["eval/episode_return"]], sps)
+        if now - t0 > budget_s:
+            break
+    history = [{"env_steps": rows[0]["env_steps"],
+                "eval/episode_return": statistics.mean(r["eval/episode_return"] for r in rows),
+                "sps": rows[0]["aggregate_sps"]} for rows in zip(*runs.values(), strict=True)]
+    return {"seeds": seeds, "runs": runs, "history": history, "env_steps": history[-1]["env_steps"] if history else 0,
+            "wall_s": time.perf_counter() - t0, "aggregate_sps_median": statistics.median(steady[1:] or steady),
+            "train_sps_steady_median": float("nan")}  # not one run's speed
+
+
 # ---------------------------------------------------------------------------------------------
 # (c) Brax
 # ---------------------------------------------------------------------------------------------
@@ -329,7 +383,8 @@ def equivalence(steps: int = 5) -> dict[str, Any]:
 # ---------------------------------------------------------------------------------------------
 def side_runs(results: dict[str, Any], side: str) -> list[dict[str, Any]]:
     """One side's ant runs ("ours" or "brax"), seed 0 (`{side}_ant`) first, then `{side}_ant_seedK`."""
-    return [run for name, run in sorted(results.items()) if name == f"{side}_ant" or name.startswith(f"{side}_ant_seed")]
+    names = [name for name in results if name == f"{side}_ant" or name.startswith(f"{side}_ant_seed")]
+    return [results[name] for name in sorted(names, key=lambda n: int(n.rpartition("seed")[2] or 0) if "seed" in n else -1)]
 
 
 def plot(results: dict[str, Any], out: Path) -> list[str]:
@@ -412,6 +467,9 @@ def main(argv: list[str] | None = None) -> int:
                         help="comma list of seeds: an ant run per side for each (one seed cannot settle a return "
                              "difference of a few %%); seed 0's runs are ours_ant / brax_ant, seed k's "
                              "ours_ant_seedk / brax_ant_seedk, so --merge joins seeds run in separate calls")
+    parser.add_argument("--vmap-seeds", default="",
+                        help="comma list of seeds: each variant (--variants) runs them all at once, vmapped in one "
+                             "update (curves per seed, and their mean, for little more than one run's time)")
     parser.add_argument("--skip", default="", help="comma list of parts to skip: ceiling,ours,brax,reach,pick_place")
     parser.add_argument("--merge", default="",
                         help="comma list of ppo_throughput.json files of calls on one card (parts of one "
@@ -479,7 +537,10 @@ def main(argv: list[str] | None = None) -> int:
                             8 if smoke else 128, args.ant_budget, runs / f"ours_ant_{name}", shared=True)
         ov += [f"+ai.training.task.solver.unroll_substeps={unroll_best}"]
         try:
-            results[f"variant_{name}"] = {"overrides": extra, **run_ours(ov + list(filter(None, extra.split(","))))}
+            ov += list(filter(None, extra.split(",")))
+            batch = [int(seed) for seed in args.vmap_seeds.split(",") if seed]
+            run = run_ours_seeds(ov, batch, args.ant_budget) if batch else run_ours(ov)
+            results[f"variant_{name}"] = {"overrides": extra, **run}
         except Exception as err:  # noqa: BLE001 - one bad variant must not lose the others
             log.exception("variant %s failed", name)
             results[f"variant_{name}"] = {"overrides": extra, "error": repr(err), "history": []}
@@ -569,8 +630,9 @@ def best_variant(results: dict[str, Any]) -> str | None:
 def summarize(r: dict[str, Any]) -> dict[str, Any]:
     s: dict[str, Any] = {"device": r["device"], "date_utc": r["date_utc"]}
     ceil = r.get("ceiling", {}).get("ours_env_steps_per_s")
-    ours = r.get("ours_ant", {})
-    brax = r.get("brax_ant", {})
+    # speed and the last eval from seed 0's runs, else from the lowest seed's (a call of --seeds 3 alone)
+    ours = next(iter(side_runs(r, "ours")), {})
+    brax = next(iter(side_runs(r, "brax")), {})
     o_sps, b_sps = ours.get("train_sps_steady_median"), brax.get("train_sps_median")
     s.update(ceiling_sps=ceil, brax_env_ceiling_sps=r.get("ceiling", {}).get("brax_env_steps_per_s"),
              brax_training_env_ceiling_sps=r.get("ceiling", {}).get("brax_training_env_steps_per_s"),
@@ -600,6 +662,9 @@ def summarize(r: dict[str, Any]) -> dict[str, Any]:
             s[name] = {"overrides": run["overrides"], "sps": run["train_sps_steady_median"],
                        "eval": [(h["env_steps"], round(h["eval/episode_return"], 1)) for h in run["history"]
                                 if "eval/episode_return" in h]}
+            if "runs" in run:  # --vmap-seeds: the eval above is the seeds' mean; each seed's last one
+                s[name].update(seeds=run["seeds"], aggregate_sps=run["aggregate_sps_median"],
+                               final_eval_by_seed={seed: h[-1]["eval/episode_return"] for seed, h in run["runs"].items()})
     for task in ("reach", "pick_place"):
         h = r.get(f"ours_{task}", {}).get("history", [])
         if h:

@@ -19,6 +19,7 @@ from joshua.train.ppo.update import (
     PPOSettings,
     cut_segments,
     init_train_state,
+    init_train_states,
     make_mesh,
     make_update,
     replicate,
@@ -127,3 +128,34 @@ def test_flat_parameters_give_the_same_update(reach_env):
     assert jax.tree.structure(params[0]) == jax.tree.structure(params[1])
     for a, b in zip(*map(jax.tree.leaves, params), strict=True):
         np.testing.assert_allclose(np.asarray(b), np.asarray(a), rtol=1e-4, atol=1e-6)
+
+
+def test_seeds_in_one_vmapped_update_are_the_separate_runs(reach_env):
+    """`make_update(seeds=2)`: two seeds' runs stacked in one update land where each seed's own run
+    does (a batched run for curve statistics must not change what a run learns)."""
+    cfg = PPOSettings(num_envs=8, num_steps=8, update_epochs=2, num_minibatches=2, hidden_sizes=(16, 16),
+                      learning_rate=1e-2, gamma=0.97, ent_coef=0.01)
+    seeds = [0, 5]
+    mesh = make_mesh(jax.devices()[:1])
+    alone = []
+    for seed in seeds:
+        update = make_update(reach_env, cfg, mesh)
+        ts = replicate(init_train_state(reach_env, cfg, seed), mesh)
+        es = reset_envs(reach_env, jax.random.PRNGKey(3 + seed), cfg.num_envs, mesh)
+        for _ in range(2):
+            ts, es, _ = update(ts, es)
+        alone.append(jax.device_get(ts.params))
+    update = make_update(reach_env, cfg, mesh, seeds=len(seeds))
+    ts = replicate(init_train_states(reach_env, cfg, seeds), mesh)
+    es = reset_envs(reach_env, jnp.stack([jax.random.PRNGKey(3 + seed) for seed in seeds]), cfg.num_envs, mesh)
+    assert es.obs.shape == (2, cfg.num_envs, reach_env.observation_size)
+    for _ in range(2):
+        ts, es, metrics = update(ts, es)
+    assert metrics["loss/value"].shape == (2,)
+    together = jax.device_get(ts.params)
+    for i in range(len(seeds)):
+        for a, b in zip(jax.tree.leaves(alone[i]), jax.tree.leaves(together), strict=True):
+            np.testing.assert_allclose(np.asarray(b)[i], np.asarray(a), rtol=1e-4, atol=1e-5)
+    # the two seeds' runs differ: the stack is not one run repeated
+    first = jax.tree.leaves(together)[0]
+    assert not np.allclose(np.asarray(first)[0], np.asarray(first)[1])

@@ -155,13 +155,28 @@ def make_mesh(devices: list | None = None) -> Mesh:
     return Mesh(np.array(devices or jax.devices()), (AXIS,))
 
 
+def init_train_states(env: MjxEnv, cfg: PPOSettings, seeds: list[int]) -> TrainState:
+    """Independent runs side by side: each seed's initial state, stacked on a leading seed axis (the
+    input of `make_update(..., seeds=len(seeds))`)."""
+    return jax.tree.map(lambda *leaves: jnp.stack(leaves), *(init_train_state(env, cfg, s) for s in seeds))
+
+
+def env_spec(seeds: int) -> P:
+    """How env states lie on the mesh: envs split over devices, behind the seed axis if there is one."""
+    return P(None, AXIS) if seeds else P(AXIS)
+
+
 def reset_envs(env: MjxEnv, key: jax.Array, num_envs: int, mesh: Mesh) -> EnvState:
     """All envs reset from one key (so the split does not depend on the device count), sharded.
-    Each process places only its own devices' slices of the keys (multi-process meshes)."""
-    host = np.asarray(jax.random.split(key, num_envs))
-    sharding = NamedSharding(mesh, P(AXIS))
+    Each process places only its own devices' slices of the keys (multi-process meshes). A stack of
+    keys (seeds, 2) resets each seed's envs from its own key: (seeds, num_envs, ...)."""
+    stacked = np.ndim(key) == 2
+    split = jax.vmap(lambda k: jax.random.split(k, num_envs)) if stacked else partial(jax.random.split, num=num_envs)
+    host = np.asarray(split(key))
+    sharding = NamedSharding(mesh, env_spec(len(host) if stacked else 0))
     keys = jax.make_array_from_callback(host.shape, sharding, lambda index: host[index])
-    return jax.jit(jax.vmap(env.reset), out_shardings=sharding)(keys)
+    reset = jax.vmap(jax.vmap(env.reset)) if stacked else jax.vmap(env.reset)
+    return jax.jit(reset, out_shardings=sharding)(keys)
 
 
 def replicate(tree: Any, mesh: Mesh) -> Any:
@@ -218,8 +233,11 @@ class Columns:
                 for k, shape in self.shapes.items()}
 
 
-def make_update(env: MjxEnv, cfg: PPOSettings, mesh: Mesh):
-    """(TrainState, EnvState) → (TrainState, EnvState, metrics), jitted and donated."""
+def make_update(env: MjxEnv, cfg: PPOSettings, mesh: Mesh, seeds: int = 0):
+    """(TrainState, EnvState) → (TrainState, EnvState, metrics), jitted and donated. `seeds` > 0:
+    that many independent runs in one update, vmapped over a leading seed axis of both states (and
+    of the metrics): the curves of several seeds for little more than one run's time, since one
+    run's kernels are too small to fill a GPU."""
     n_dev = mesh.devices.size
     if cfg.num_envs % n_dev:
         raise ValueError(f"ai.training.ppo.num_envs = {cfg.num_envs} must be divisible by the {n_dev} devices")
@@ -332,10 +350,12 @@ def make_update(env: MjxEnv, cfg: PPOSettings, mesh: Mesh):
         )
         return new_ts, env_state, metrics
 
+    envs = env_spec(seeds)
     sharded = jax.shard_map(
-        update, mesh=mesh, in_specs=(P(), P(AXIS)), out_specs=(P(), P(AXIS), P()), check_vma=False
+        jax.vmap(update) if seeds else update, mesh=mesh, in_specs=(P(), envs), out_specs=(P(), envs, P()),
+        check_vma=False,
     )
     # Outputs pinned to the input shardings: left to XLA, zero-size env leaves (e.g. contact arrays
     # of a contact-free model) come back replicated and the second call compiles the update again.
-    replicated, split = NamedSharding(mesh, P()), NamedSharding(mesh, P(AXIS))
+    replicated, split = NamedSharding(mesh, P()), NamedSharding(mesh, envs)
     return jax.jit(sharded, donate_argnums=(0, 1), out_shardings=(replicated, split, replicated))
