@@ -127,26 +127,43 @@ def acting_rate(env, num_envs: int, steps: int, reps: int) -> float:
                       state, num_envs * steps, reps)
 
 
-def ceiling(num_envs: int, steps: int, reps: int, unroll_check: bool) -> dict[str, float]:
-    """Raw stepping of our ant env (substep loop rolled and unrolled, or its default form), PPO's
-    acting with the faster form, Brax's bare ant env, and Brax's ant as its PPO steps it (with its
-    auto-reset and episode wrappers)."""
+def env_forms(unroll_check: bool, fused_check: bool) -> dict[str, list[str]]:
+    """The forms of our env to time (same physics, other compiled code): the substep loop rolled and
+    unrolled (--unroll-check), MJX's SPD solves stock and fused (--fused-check), else the defaults."""
+    forms: dict[str, list[str]] = {"default": []}
+    if unroll_check:
+        forms = {f"unroll_{str(u).lower()}": [f"+ai.training.task.solver.unroll_substeps={u}"] for u in (False, True)}
+    if fused_check:
+        forms = {f"{name}_fused_{str(f).lower()}".removeprefix("default_"): [*ov, f"+ai.training.task.solver.fused_solve={f}"]
+                 for name, ov in forms.items() for f in (False, True)}
+    return forms
+
+
+def ceiling(num_envs: int, steps: int, reps: int, forms: dict[str, list[str]]) -> dict[str, Any]:
+    """Raw stepping of our ant env in each form (`env_forms`), PPO's acting with the fastest form,
+    Brax's bare ant env, and Brax's ant as its PPO steps it (with its auto-reset and episode
+    wrappers). A form that fails to build or compile is reported and skipped."""
     from joshua.config.compose import compose_system_config
     from joshua.envs import make_env
 
     out: dict[str, Any] = {}
     rates, envs_by_form = {}, {}
-    # both substep-loop forms with --unroll-check, else the task's default form (`auto`)
-    for form in (False, True) if unroll_check else ("auto",):
-        task = compose_system_config("train", ["task=ant", f"+ai.training.task.solver.unroll_substeps={form}"])
-        env = make_env(task.ai.training.task)
-        state = jax.jit(jax.vmap(env.reset))(jax.random.split(jax.random.PRNGKey(0), num_envs))
-        rates[env.unroll_substeps] = stepping_rate(jax.vmap(env.step), state, env.action_size, num_envs, steps, reps)
-        envs_by_form[env.unroll_substeps] = env
-        out[f"ours_env_steps_per_s_unroll_{str(env.unroll_substeps).lower()}"] = rates[env.unroll_substeps]
-    out["unroll_substeps"] = max(rates, key=rates.get)
-    out["ours_env_steps_per_s"] = rates[out["unroll_substeps"]]
-    out["ours_acting_env_steps_per_s"] = acting_rate(envs_by_form[out["unroll_substeps"]], num_envs, steps, reps)
+    for name, overrides in forms.items():
+        try:
+            env = make_env(compose_system_config("train", ["task=ant", *overrides]).ai.training.task)
+            state = jax.jit(jax.vmap(env.reset))(jax.random.split(jax.random.PRNGKey(0), num_envs))
+            rates[name] = stepping_rate(jax.vmap(env.step), state, env.action_size, num_envs, steps, reps)
+        except Exception as err:  # noqa: BLE001 - e.g. a kernel this GPU's compiler rejects
+            log.exception("env form %s failed", name)
+            out[f"ours_env_error_{name}"] = repr(err)
+            continue
+        envs_by_form[name] = env
+        out[f"ours_env_steps_per_s_{name}"] = rates[name]
+        log.info("ceiling, our env %s: %.0f env-steps/s", name, rates[name])
+    best = max(rates, key=rates.get)
+    out.update(best_form=best, best_form_overrides=forms[best], ours_env_steps_per_s=rates[best],
+               unroll_substeps=envs_by_form[best].unroll_substeps, fused_solve=envs_by_form[best].fused_solve)
+    out["ours_acting_env_steps_per_s"] = acting_rate(envs_by_form[best], num_envs, steps, reps)
     try:
         from brax import envs
 
@@ -450,7 +467,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--evals", type=int, default=6, help="evaluations per ant run (Brax's num_evals)")
     parser.add_argument("--ceiling-steps", type=int, default=100)
     parser.add_argument("--envs", type=int, default=0, help="envs for the ant runs (0 = 2048)")
-    parser.add_argument("--unroll-check", action="store_true", help="also time the unrolled substep loop")
+    parser.add_argument("--unroll-check", action="store_true", help="time the substep loop rolled and unrolled")
+    parser.add_argument("--fused-check", action="store_true",
+                        help="time MJX's SPD solves stock and fused (solver.fused_solve); our runs take the faster")
     parser.add_argument("--task-log-interval", type=int, default=20)
     parser.add_argument("--equivalence-only", action="store_true",
                         help="only compare our ant with Brax's step for step (cheap; CPU is fine)")
@@ -515,7 +534,8 @@ def main(argv: list[str] | None = None) -> int:
 
     if "ceiling" not in skip:
         log.info("(a) ceiling")
-        results["ceiling"] = ceiling(n_envs, 20 if smoke else args.ceiling_steps, 1 if smoke else 3, args.unroll_check)
+        results["ceiling"] = ceiling(n_envs, 20 if smoke else args.ceiling_steps, 1 if smoke else 3,
+                                     env_forms(args.unroll_check, args.fused_check))
         log.info("ceiling: %s", results["ceiling"])
         dump()
     # Brax's step count per update: batch × minibatches × unroll.
@@ -527,15 +547,15 @@ def main(argv: list[str] | None = None) -> int:
     log_interval = max(1, round(args.ant_steps / per_update / (args.evals - 1)))  # evals as Brax's num_evals
     if smoke:
         log_interval = 1
-    # the substep-loop form the ceiling measured fastest (same physics either way) for every run of
-    # ours; the task's default (auto) when the ceiling is skipped
-    unroll_best = results.get("ceiling", {}).get("unroll_substeps", "auto")
+    # the env form the ceiling measured fastest (same physics either way) for every run of ours; the
+    # task's defaults when the ceiling is skipped
+    form_best = results.get("ceiling", {}).get("best_form_overrides", [])
     for spec in filter(None, args.variants.split(";")):
         name, _, extra = spec.partition("=")
         log.info("(b') ours, ant, variant %s: %s", name, extra)
         ov = ours_overrides("ant", n_envs, unroll, 2 * per_update if smoke else args.variant_steps, log_interval,
                             8 if smoke else 128, args.ant_budget, runs / f"ours_ant_{name}", shared=True)
-        ov += [f"+ai.training.task.solver.unroll_substeps={unroll_best}"]
+        ov += form_best
         try:
             ov += list(filter(None, extra.split(",")))
             batch = [int(seed) for seed in args.vmap_seeds.split(",") if seed]
@@ -558,7 +578,7 @@ def main(argv: list[str] | None = None) -> int:
                                 8 if smoke else 128, args.ant_budget, runs / name, shared=True)
             if smoke:
                 ov += [f"backend.num_minibatches={minibatches}", "ai.training.task.episode_length=20"]
-            ov += [f"+ai.training.task.solver.unroll_substeps={unroll_best}", f"seed={seed}"]
+            ov += [*form_best, f"seed={seed}"]
             results[name] = {"overrides": extra, **run_ours(ov + list(filter(None, extra.split(","))))}
             dump(with_plots=True)
     if "brax" not in skip:

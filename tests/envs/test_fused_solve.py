@@ -1,0 +1,59 @@
+"""`solver.fused_solve`: MJX's small SPD solves as one Pallas kernel each (Pallas's interpreter on
+the CPU). It must be a faster way to the same physics, and only for the code traced inside it."""
+
+from __future__ import annotations
+
+import jax
+import numpy as np
+import pytest
+from mujoco.mjx._src import smooth, solver
+
+from joshua.config.compose import compose_system_config
+from joshua.config.errors import ConfigError
+from joshua.envs import make_env
+from joshua.envs.core import unroll_choice
+from joshua.envs.fused_solve import patched, spd_solve
+
+
+def test_spd_solve_matches_a_float64_solve():
+    rng = np.random.default_rng(0)
+    for n in (1, 3, 14, 17):  # padded to 16 (or 32) inside
+        q = rng.normal(size=(8, n, n))
+        a = (q @ np.swapaxes(q, 1, 2) + n * np.eye(n)).astype(np.float32)
+        b = rng.normal(size=(8, n)).astype(np.float32)
+        x = np.asarray(jax.jit(jax.vmap(spd_solve))(a, b))
+        ref = np.linalg.solve(a.astype(np.float64), b.astype(np.float64)[..., None])[..., 0]
+        np.testing.assert_allclose(x, ref, rtol=1e-4, atol=1e-5 * np.abs(ref).max())
+
+
+def test_the_patch_holds_only_inside_its_block():
+    stock = smooth.factor_m, smooth.solve_m, solver._update_gradient
+    with patched():
+        assert solver._update_gradient is not stock[2] and smooth.solve_m is not stock[1]
+    assert (smooth.factor_m, smooth.solve_m, solver._update_gradient) == stock
+    with patched(enabled=False):
+        assert solver._update_gradient is stock[2]
+    with pytest.raises(ConfigError, match="fused_solve: 'fast'; allowed: true, false, auto"):
+        unroll_choice("fast", "fused_solve")
+
+
+@pytest.mark.slow
+def test_fused_solves_step_the_same_ant():
+    """The ant (Newton, contacts, 5 substeps) stepped 4 control steps with MJX's solves and with
+    the fused ones, from the same states with the same actions: the same observations and rewards."""
+    finals = []
+    for fused in (False, True):
+        task = compose_system_config("train", ["task=ant", f"+ai.training.task.solver.fused_solve={fused}"])
+        env = make_env(task.ai.training.task)
+        assert env.fused_solve is fused
+        state = jax.vmap(env.reset)(jax.random.split(jax.random.PRNGKey(0), 3))
+        step = jax.jit(jax.vmap(env.step))
+        rewards = []
+        for i in range(4):
+            action = jax.random.uniform(jax.random.PRNGKey(i), (3, env.action_size), minval=-1, maxval=1)
+            state = step(state, action)
+            rewards.append(np.asarray(state.reward))
+        finals.append((np.asarray(state.obs), np.asarray(rewards)))
+    assert np.abs(finals[0][0]).max() > 0.1  # the ant moved
+    np.testing.assert_allclose(finals[1][0], finals[0][0], rtol=1e-3, atol=1e-3)
+    np.testing.assert_allclose(finals[1][1], finals[0][1], rtol=1e-3, atol=1e-3)
