@@ -29,6 +29,7 @@ backend:
   stacked_trunks: true          # actor and critic trunks as one stacked MLP (false: two modules)
   flat_params: true             # the minibatch steps carry parameters and Adam moments as one flat vector (false: the tree)
   segment_length: 0             # >0: Brax's per-minibatch GAE on segments of this many steps
+  recompute_advantages: false   # true: GAE again with the current value function before every epoch
   policy_distribution: gaussian  # or tanh_normal (Brax's squashed Gaussian with a per-state std)
   target_kl: 0.0                # 0 = no early stop
   init_log_std: 0.0

@@ -159,3 +159,18 @@ def test_seeds_in_one_vmapped_update_are_the_separate_runs(reach_env):
     # the two seeds' runs differ: the stack is not one run repeated
     first = jax.tree.leaves(together)[0]
     assert not np.allclose(np.asarray(first)[0], np.asarray(first)[1])
+
+
+def test_advantages_recomputed_per_epoch(reach_env):
+    """`recompute_advantages`: before the first epoch the value function is the rollout's, so one
+    epoch (no obs normalisation) is the CleanRL update; with two epochs the second one's GAE uses the
+    updated critic, and the update differs."""
+    base = dict(num_envs=8, num_steps=8, num_minibatches=2, hidden_sizes=(16, 16), learning_rate=1e-2,
+                normalize_observations=False, gamma=0.97, ent_coef=0.01)
+    for epochs, same in ((1, True), (2, False)):
+        params = [jax.tree.leaves(params_after_two_updates(
+            reach_env, PPOSettings(**base, update_epochs=epochs, recompute_advantages=again))) for again in (False, True)]
+        close = all(np.allclose(np.asarray(b), np.asarray(a), rtol=1e-3, atol=1e-5) for a, b in zip(*params, strict=True))
+        assert close is same, epochs
+    with pytest.raises(ValueError, match="recompute_advantages"):
+        PPOSettings(num_steps=8, segment_length=4, recompute_advantages=True)

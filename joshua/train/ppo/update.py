@@ -76,6 +76,7 @@ class PPOSettings:
     stacked_trunks: bool = True           # actor and critic trunks as one stacked MLP (networks.ActorCritic)
     flat_params: bool = True              # the minibatch steps carry parameters as one flat vector
     network_init: str = "orthogonal"      # or "lecun_uniform" (Brax's initial weights)
+    recompute_advantages: bool = False    # GAE again with the current value function before every epoch
 
 
     def __post_init__(self) -> None:
@@ -91,6 +92,10 @@ class PPOSettings:
         if self.segment_length and self.num_steps % self.segment_length:
             raise ValueError(f"ai.training.ppo.segment_length = {self.segment_length} must divide "
                              f"num_steps = {self.num_steps}")
+        if self.recompute_advantages and (self.segment_length or self.norm_adv_batch):
+            raise ValueError("ai.training.ppo.recompute_advantages: per epoch with CleanRL's scheme only; "
+                             "segment_length > 0 recomputes per minibatch, norm_adv_batch normalises before "
+                             "the epochs")
         if self.segment_length and self.norm_adv_batch:
             raise ValueError("ai.training.ppo: norm_adv_batch needs advantages before the epochs; "
                              "segment_length > 0 recomputes them per minibatch")
@@ -295,8 +300,24 @@ def make_update(env: MjxEnv, cfg: PPOSettings, mesh: Mesh, seeds: int = 0):
         return compute_gae(rewards * cfg.reward_scale, values, bootstrap, dones, truncations, cfg.gamma,
                            cfg.gae_lambda)
 
-    def epoch(carry: tuple, key: jax.Array, packed: jax.Array, columns: Columns, unravel=None
-              ) -> tuple[tuple, jax.Array]:
+    def with_current_advantages(packed: jax.Array, columns: Columns, params: Any, unroll: dict[str, jax.Array]
+                                ) -> jax.Array:
+        """The batch with advantages and value targets from GAE under the current value function
+        (`unroll`: the rollout's time-major rewards, dones and truncations and the normalised obs
+        after it, whose value bootstraps the last step)."""
+        obs = packed[:, columns.span("obs")]
+        _, _, values = apply_fn(params, jnp.concatenate([obs, unroll["last_obs"]], axis=0))
+        values = jax.lax.stop_gradient(values)
+        steps = unroll["reward"].shape[0]
+        advantages, targets = gae(unroll["reward"], values[:-local_envs].reshape(steps, local_envs),
+                                  values[-local_envs:], unroll["done"], unroll["truncation"])
+        packed = packed.at[:, columns.span("advantage")].set(advantages.reshape(-1, 1))
+        return packed.at[:, columns.span("target")].set(targets.reshape(-1, 1))
+
+    def epoch(carry: tuple, key: jax.Array, packed: jax.Array, columns: Columns, unravel=None,
+              unroll: dict[str, jax.Array] | None = None) -> tuple[tuple, jax.Array]:
+        if unroll is not None:  # recompute_advantages
+            packed = with_current_advantages(packed, columns, unravel(carry[0]) if unravel else carry[0], unroll)
         perm = jax.random.permutation(key, local_batch)
         shuffled = packed[perm].reshape((cfg.num_minibatches, -1, packed.shape[-1]))
         if cfg.norm_adv and not cfg.norm_adv_batch and not segment:  # per minibatch, all at once
@@ -334,8 +355,12 @@ def make_update(env: MjxEnv, cfg: PPOSettings, mesh: Mesh, seeds: int = 0):
         params, unravel = ravel_pytree(ts.params) if cfg.flat_params else (ts.params, None)
         carry = (params, ts.opt_state, jnp.zeros((), bool))
         columns = Columns.of(data)
+        unroll = None
+        if cfg.recompute_advantages:
+            unroll = {"reward": traj["reward"], "done": traj["done"], "truncation": traj["truncation"],
+                      "last_obs": normalizer(env_state.obs)}
         (params, opt_state, _), stats = jax.lax.scan(
-            partial(epoch, packed=columns.pack(data), columns=columns, unravel=unravel), carry,
+            partial(epoch, packed=columns.pack(data), columns=columns, unravel=unravel, unroll=unroll), carry,
             jax.random.split(perm_key, cfg.update_epochs)
         )
         if unravel is not None:
