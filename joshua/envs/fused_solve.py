@@ -26,6 +26,7 @@ from functools import partial
 import jax
 import jax.numpy as jnp
 from jax.experimental import pallas as pl
+from jax.experimental.pallas import triton as pl_triton
 
 
 def _block(n: int) -> int:
@@ -60,6 +61,8 @@ def spd_solve(a: jax.Array, b: jax.Array) -> jax.Array:
     x = pl.pallas_call(
         partial(_gauss_jordan_kernel, n=n),
         out_shape=jax.ShapeDtypeStruct((size,), b.dtype),
+        # one warp per matrix: its reductions stay within the warp (no shared-memory round trips)
+        compiler_params=pl_triton.CompilerParams(num_warps=1, num_stages=1),
         interpret=jax.default_backend() != "gpu",  # CPU (tests): Pallas's interpreter
     )(a_pad, b_pad)
     return x[:n]
