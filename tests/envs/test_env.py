@@ -12,6 +12,8 @@ from joshua.config.errors import ConfigError
 from joshua.envs import make_env
 from joshua.envs.core import load_model, unroll_choice
 
+from .helpers import step_ant
+
 
 def _ant(auto_reset: str, length: int = 3):
     task = compose_system_config(
@@ -81,12 +83,7 @@ def test_unrolled_substeps_step_the_same_physics():
         unroll_choice("yes")
     finals = []
     for unroll in (False, True):
-        task = compose_system_config("train", ["task=ant", f"+ai.training.task.solver.unroll_substeps={unroll}"])
-        env = make_env(task.ai.training.task)
+        env, obs, _ = step_ant([f"+ai.training.task.solver.unroll_substeps={unroll}"], 3)
         assert env.unroll_substeps is unroll
-        state = jax.vmap(env.reset)(jax.random.split(jax.random.PRNGKey(0), 2))
-        step = jax.jit(jax.vmap(env.step))
-        for _ in range(3):
-            state = step(state, jnp.full((2, 8), 0.5))
-        finals.append(np.asarray(state.obs))
+        finals.append(obs)
     np.testing.assert_allclose(finals[0], finals[1], atol=1e-4)

@@ -8,11 +8,11 @@ import numpy as np
 import pytest
 from mujoco.mjx._src import smooth, solver
 
-from joshua.config.compose import compose_system_config
 from joshua.config.errors import ConfigError
-from joshua.envs import make_env
 from joshua.envs.core import unroll_choice
 from joshua.envs.fused_solve import patched, spd_solve
+
+from .helpers import step_ant
 
 
 def test_spd_solve_matches_a_float64_solve():
@@ -43,17 +43,9 @@ def test_fused_solves_step_the_same_ant():
     the fused ones, from the same states with the same actions: the same observations and rewards."""
     finals = []
     for fused in (False, True):
-        task = compose_system_config("train", ["task=ant", f"+ai.training.task.solver.fused_solve={fused}"])
-        env = make_env(task.ai.training.task)
+        env, obs, rewards = step_ant([f"+ai.training.task.solver.fused_solve={fused}"], 4, envs=3, random_actions=True)
         assert env.fused_solve is fused
-        state = jax.vmap(env.reset)(jax.random.split(jax.random.PRNGKey(0), 3))
-        step = jax.jit(jax.vmap(env.step))
-        rewards = []
-        for i in range(4):
-            action = jax.random.uniform(jax.random.PRNGKey(i), (3, env.action_size), minval=-1, maxval=1)
-            state = step(state, action)
-            rewards.append(np.asarray(state.reward))
-        finals.append((np.asarray(state.obs), np.asarray(rewards)))
+        finals.append((obs, rewards))
     assert np.abs(finals[0][0]).max() > 0.1  # the ant moved
     np.testing.assert_allclose(finals[1][0], finals[0][0], rtol=1e-3, atol=1e-3)
     np.testing.assert_allclose(finals[1][1], finals[0][1], rtol=1e-3, atol=1e-3)
