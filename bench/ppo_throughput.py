@@ -127,15 +127,21 @@ def acting_rate(env, num_envs: int, steps: int, reps: int) -> float:
                       state, num_envs * steps, reps)
 
 
-def env_forms(unroll_check: bool, fused_check: bool) -> dict[str, list[str]]:
+FAST_FORMS = {"stock": (), "fused": ("fused_solve",), "ls": ("unroll_linesearch",),
+              "fused_ls": ("fused_solve", "unroll_linesearch")}
+
+
+def env_forms(unroll_check: bool, fast_check: bool) -> dict[str, list[str]]:
     """The forms of our env to time (same physics, other compiled code): the substep loop rolled and
-    unrolled (--unroll-check), MJX's SPD solves stock and fused (--fused-check), else the defaults."""
+    unrolled (--unroll-check); stock MJX, the fused SPD solves, the unrolled line search and both
+    (--fast-check, joshua/envs/fast_mjx.py); else the defaults."""
     forms: dict[str, list[str]] = {"default": []}
     if unroll_check:
         forms = {f"unroll_{str(u).lower()}": [f"+ai.training.task.solver.unroll_substeps={u}"] for u in (False, True)}
-    if fused_check:
-        forms = {f"{name}_fused_{str(f).lower()}".removeprefix("default_"): [*ov, f"+ai.training.task.solver.fused_solve={f}"]
-                 for name, ov in forms.items() for f in (False, True)}
+    if fast_check:
+        forms = {f"{name}_{fast}".removeprefix("default_"):
+                 [*ov, *(f"+ai.training.task.solver.{option}={option in on}" for option in FAST_FORMS["fused_ls"])]
+                 for name, ov in forms.items() for fast, on in FAST_FORMS.items()}
     return forms
 
 
@@ -162,7 +168,8 @@ def ceiling(num_envs: int, steps: int, reps: int, forms: dict[str, list[str]]) -
         log.info("ceiling, our env %s: %.0f env-steps/s", name, rates[name])
     best = max(rates, key=rates.get)
     out.update(best_form=best, best_form_overrides=forms[best], ours_env_steps_per_s=rates[best],
-               unroll_substeps=envs_by_form[best].unroll_substeps, fused_solve=envs_by_form[best].fused_solve)
+               unroll_substeps=envs_by_form[best].unroll_substeps, fused_solve=envs_by_form[best].fused_solve,
+               unroll_linesearch=envs_by_form[best].unroll_linesearch)
     out["ours_acting_env_steps_per_s"] = acting_rate(envs_by_form[best], num_envs, steps, reps)
     try:
         from brax import envs
@@ -468,8 +475,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--ceiling-steps", type=int, default=100)
     parser.add_argument("--envs", type=int, default=0, help="envs for the ant runs (0 = 2048)")
     parser.add_argument("--unroll-check", action="store_true", help="time the substep loop rolled and unrolled")
-    parser.add_argument("--fused-check", action="store_true",
-                        help="time MJX's SPD solves stock and fused (solver.fused_solve); our runs take the faster")
+    parser.add_argument("--fast-check", action="store_true",
+                        help="time stock MJX, the fused SPD solves, the unrolled line search and both "
+                             "(solver.fused_solve / unroll_linesearch); our runs take the fastest")
     parser.add_argument("--task-log-interval", type=int, default=20)
     parser.add_argument("--equivalence-only", action="store_true",
                         help="only compare our ant with Brax's step for step (cheap; CPU is fine)")
@@ -535,7 +543,7 @@ def main(argv: list[str] | None = None) -> int:
     if "ceiling" not in skip:
         log.info("(a) ceiling")
         results["ceiling"] = ceiling(n_envs, 20 if smoke else args.ceiling_steps, 1 if smoke else 3,
-                                     env_forms(args.unroll_check, args.fused_check))
+                                     env_forms(args.unroll_check, args.fast_check))
         log.info("ceiling: %s", results["ceiling"])
         dump()
     # Brax's step count per update: batch × minibatches × unroll.

@@ -12,7 +12,7 @@ every episode restarts from the env's first start state, as Brax's AutoResetWrap
 
 Performance levers MJX's guide names are config, not code: `solver` (iterations, ls_iterations,
 solver, integrator, eulerdamp, cone, contact, contact_pairs, max_contact_points, max_geom_pairs,
-and our GPU-only `unroll_substeps` and `fused_solve`),
+and our GPU-only `unroll_substeps`, `fused_solve` and `unroll_linesearch`),
 `physics_substeps` and `control_dt` (timestep = control_dt / substeps).
 """
 
@@ -33,7 +33,7 @@ from mujoco import mjx
 
 from joshua.config.compile import closest
 from joshua.config.errors import ConfigError
-from joshua.envs import fused_solve
+from joshua.envs import fast_mjx
 from joshua.envs import terms as term_registry
 from joshua.envs.context import StepView, TaskContext
 from joshua.envs.tasks import get_task
@@ -69,8 +69,9 @@ def unroll_choice(value: Any, name: str = "unroll_substeps") -> bool:
     """The GPU-only options of `task.solver`, not MuJoCo options: true, false or "auto" (default: on
     GPU only). `unroll_substeps` unrolls the physics substep loop in the compiled step: measured on
     the ant, +7 % env-steps/s on an H100 (docs/bench_ppo.md) but −30 % on 2 CPU cores, where it also
-    compiles ~1.7× longer. `fused_solve` does MJX's small SPD solves in one kernel each
-    (joshua/envs/fused_solve.py); on a CPU it would run in Pallas's interpreter."""
+    compiles ~1.7× longer. `fused_solve` does MJX's small SPD solves in one kernel each, and
+    `unroll_linesearch` unrolls the Newton line search (joshua/envs/fast_mjx.py); on a CPU the fused
+    kernel would run in Pallas's interpreter. Both are off by default until timed on a GPU."""
     if value == "auto":
         return jax.default_backend() == "gpu"
     if not isinstance(value, bool):
@@ -165,7 +166,9 @@ class MjxEnv:
         solver = dict(self.spec.default_solver or {})
         solver.update(_struct(task, "solver"))
         self.unroll_substeps = unroll_choice(solver.pop("unroll_substeps", "auto"), "unroll_substeps")
-        self.fused_solve = unroll_choice(solver.pop("fused_solve", False), "fused_solve")  # off until timed on a GPU
+        # off until timed on a GPU (joshua/envs/fast_mjx.py)
+        self.fused_solve = unroll_choice(solver.pop("fused_solve", False), "fused_solve")
+        self.unroll_linesearch = unroll_choice(solver.pop("unroll_linesearch", False), "unroll_linesearch")
         self.substeps = int(task.physics_substeps or 1)
         control_dt = float(task.control_dt or 0.0)
         timestep = control_dt / self.substeps if control_dt else None
@@ -258,7 +261,7 @@ class MjxEnv:
         model = self._model_for(state.info["dr"])
         data0 = state.data
         data = data0.replace(ctrl=ctx.action_to_ctrl(action).astype(data0.ctrl.dtype))
-        with fused_solve.patched(self.fused_solve):  # at trace time: this step's solves only
+        with fast_mjx.patched(self.fused_solve, self.unroll_linesearch):  # at trace time: this step only
             data = jax.lax.fori_loop(0, self.substeps, lambda _, d: mjx.step(model, d), data,
                                      unroll=self.unroll_substeps)
         info = {**state.info, "step": state.info["step"] + 1, "last_action": action}

@@ -1,5 +1,6 @@
-"""`solver.fused_solve`: MJX's small SPD solves as one Pallas kernel each (Pallas's interpreter on
-the CPU). It must be a faster way to the same physics, and only for the code traced inside it."""
+"""joshua/envs/fast_mjx.py: `solver.fused_solve` (MJX's small SPD solves as one Pallas kernel each,
+in Pallas's interpreter on the CPU) and `solver.unroll_linesearch`. Each must be a faster way to
+the same physics, and only for the code traced inside it."""
 
 from __future__ import annotations
 
@@ -10,7 +11,7 @@ from mujoco.mjx._src import smooth, solver
 
 from joshua.config.errors import ConfigError
 from joshua.envs.core import unroll_choice
-from joshua.envs.fused_solve import patched, spd_solve
+from joshua.envs.fast_mjx import patched, spd_solve
 
 from .helpers import step_ant
 
@@ -27,24 +28,26 @@ def test_spd_solve_matches_a_float64_solve():
 
 
 def test_the_patch_holds_only_inside_its_block():
-    stock = smooth.factor_m, smooth.solve_m, solver._update_gradient
-    with patched():
+    stock = smooth.factor_m, smooth.solve_m, solver._update_gradient, solver._while_loop_scan
+    with patched(fused_solve=True, unroll_linesearch=True):
         assert solver._update_gradient is not stock[2] and smooth.solve_m is not stock[1]
-    assert (smooth.factor_m, smooth.solve_m, solver._update_gradient) == stock
-    with patched(enabled=False):
-        assert solver._update_gradient is stock[2]
+        assert solver._while_loop_scan is not stock[3]
+    assert (smooth.factor_m, smooth.solve_m, solver._update_gradient, solver._while_loop_scan) == stock
+    with patched(fused_solve=False, unroll_linesearch=False):
+        assert (smooth.factor_m, smooth.solve_m, solver._update_gradient, solver._while_loop_scan) == stock
     with pytest.raises(ConfigError, match="fused_solve: 'fast'; allowed: true, false, auto"):
         unroll_choice("fast", "fused_solve")
 
 
 @pytest.mark.slow
-def test_fused_solves_step_the_same_ant():
-    """The ant (Newton, contacts, 5 substeps) stepped 4 control steps with MJX's solves and with
-    the fused ones, from the same states with the same actions: the same observations and rewards."""
+@pytest.mark.parametrize("option", ["fused_solve", "unroll_linesearch"])
+def test_fast_forms_step_the_same_ant(option):
+    """The ant (Newton, contacts, 5 substeps) stepped 4 control steps with stock MJX and with the
+    fast form, from the same states with the same actions: the same observations and rewards."""
     finals = []
-    for fused in (False, True):
-        env, obs, rewards = step_ant([f"+ai.training.task.solver.fused_solve={fused}"], 4, envs=3, random_actions=True)
-        assert env.fused_solve is fused
+    for on in (False, True):
+        env, obs, rewards = step_ant([f"+ai.training.task.solver.{option}={on}"], 4, envs=3, random_actions=True)
+        assert getattr(env, option) is on
         finals.append((obs, rewards))
     assert np.abs(finals[0][0]).max() > 0.1  # the ant moved
     np.testing.assert_allclose(finals[1][0], finals[0][0], rtol=1e-3, atol=1e-3)

@@ -1,4 +1,6 @@
-"""One fused kernel for each small dense SPD solve in an MJX step (the `solver.fused_solve` option).
+"""Faster forms of two MJX internals, swapped in only while our env's step traces.
+
+`solver.fused_solve`: one fused kernel for each small dense SPD solve in an MJX step.
 
 MJX solves two symmetric positive-definite systems per physics step, both with jax.scipy's
 `cho_factor` + `cho_solve`: M·a = f for the smooth acceleration (`smooth.factor_m` / `solve_m`)
@@ -9,12 +11,17 @@ control step; a session 9 profile put them at ~19 ms of a 174 ms rollout (docs/b
 
 Here each solve is one Pallas kernel: Gauss–Jordan elimination on [A | b], without pivoting, which
 is stable for SPD matrices (every pivot is a Schur complement of an SPD matrix, so positive). The
-physics is the same up to float round-off (tests/envs/test_fused_solve.py steps the ant both ways).
+physics is the same up to float round-off (tests/envs/test_fast_mjx.py steps the ant both ways).
 
-`patched()` swaps MJX's three functions only while code is traced inside it (our env's step), so
-any other MJX user in the process (Brax's env in the benchmark) keeps stock MJX. With it, qLD (the
-Cholesky factor MJX keeps in Data) is no longer refreshed: nothing in MJX's dense step reads it
-except `solve_m`, which no longer needs it.
+`solver.unroll_linesearch`: MJX runs the Newton solver's line search as a `lax.scan` of
+`ls_iterations` steps (4 on the ant) inside every substep: 400 short device loops per PPO update.
+Unrolled, XLA sees straight-line code (no loop overhead per iteration, fusion across iterations),
+as `unroll_substeps` does for the substep loop (+7 % on an H100). Same computation.
+
+`patched()` swaps MJX's functions only while code is traced inside it (our env's step), so any
+other MJX user in the process (Brax's env in the benchmark) keeps stock MJX. With the fused
+solves, qLD (the Cholesky factor MJX keeps in Data) is no longer refreshed: nothing in MJX's dense
+step reads it except `solve_m`, which no longer needs it.
 """
 
 from __future__ import annotations
@@ -96,17 +103,38 @@ def _fused_functions(smooth, solver, support):
     return fused_factor_m, fused_solve_m, fused_update_gradient
 
 
+def _unrolled_while_loop_scan(cond_fun, body_fun, init_val, max_iter):
+    """MJX's bounded while loop (run `body_fun` while `cond_fun`, at most `max_iter` times) as an
+    unrolled scan: after the condition fails, the carry passes through unchanged."""
+
+    def step(carry, _):
+        value, running = carry
+        nxt = body_fun(value)
+        value = jax.tree.map(lambda new, old: jnp.where(running, new, old), nxt, value)
+        return (value, running & cond_fun(value)), None
+
+    (value, _), _ = jax.lax.scan(step, (init_val, jnp.asarray(cond_fun(init_val))), None, length=max_iter,
+                                 unroll=True)
+    return value
+
+
 @contextmanager
-def patched(enabled: bool = True) -> Iterator[None]:
-    """Within the block, tracing an MJX step uses the fused solves (a no-op when not `enabled`)."""
-    if not enabled:
-        yield
-        return
+def patched(fused_solve: bool = True, unroll_linesearch: bool = False) -> Iterator[None]:
+    """Within the block, tracing an MJX step uses the fused solves and/or the unrolled line search
+    (a no-op when both are off)."""
     from mujoco.mjx._src import smooth, solver, support
 
-    saved = smooth.factor_m, smooth.solve_m, solver._update_gradient
-    smooth.factor_m, smooth.solve_m, solver._update_gradient = _fused_functions(smooth, solver, support)
+    targets = []
+    if fused_solve:
+        targets += list(zip((smooth, smooth, solver), ("factor_m", "solve_m", "_update_gradient"),
+                            _fused_functions(smooth, solver, support), strict=True))
+    if unroll_linesearch:
+        targets.append((solver, "_while_loop_scan", _unrolled_while_loop_scan))
+    saved = [(module, name, getattr(module, name)) for module, name, _ in targets]
+    for module, name, replacement in targets:
+        setattr(module, name, replacement)
     try:
         yield
     finally:
-        smooth.factor_m, smooth.solve_m, solver._update_gradient = saved
+        for module, name, original in saved:
+            setattr(module, name, original)
