@@ -145,19 +145,41 @@ def env_forms(unroll_check: bool, fast_check: bool) -> dict[str, list[str]]:
     return forms
 
 
+PHYSICS_TOLERANCE = 1e-3  # relative, after 3 control steps: float round-off, not another model
+
+
+def probe_physics(env, state, steps: int = 3) -> np.ndarray:
+    """The observations after `steps` control steps with fixed pseudo-random actions."""
+    step = jax.jit(jax.vmap(env.step))
+    for i in range(steps):
+        action = jax.random.uniform(jax.random.PRNGKey(100 + i), (state.obs.shape[0], env.action_size),
+                                    minval=-1, maxval=1)
+        state = step(state, action)
+    return np.asarray(state.obs)
+
+
 def ceiling(num_envs: int, steps: int, reps: int, forms: dict[str, list[str]]) -> dict[str, Any]:
     """Raw stepping of our ant env in each form (`env_forms`), PPO's acting with the fastest form,
     Brax's bare ant env, and Brax's ant as its PPO steps it (with its auto-reset and episode
-    wrappers). A form that fails to build or compile is reported and skipped."""
+    wrappers). A form that fails to build or compile, or steps other physics than the first form,
+    is reported and skipped."""
     from joshua.config.compose import compose_system_config
     from joshua.envs import make_env
 
     out: dict[str, Any] = {}
-    rates, envs_by_form = {}, {}
+    rates, envs_by_form, reference = {}, {}, None
     for name, overrides in forms.items():
         try:
             env = make_env(compose_system_config("train", ["task=ant", *overrides]).ai.training.task)
             state = jax.jit(jax.vmap(env.reset))(jax.random.split(jax.random.PRNGKey(0), num_envs))
+            # the same physics as the first form: 3 steps of 64 envs with the same actions (contacts
+            # amplify round-off over longer spans)
+            probe = probe_physics(env, jax.tree.map(lambda x: x[:64], state))
+            reference = probe if reference is None else reference
+            out[f"ours_env_max_obs_diff_{name}"] = diff = float(np.max(np.abs(probe - reference)))
+            if not diff <= PHYSICS_TOLERANCE * max(1.0, float(np.max(np.abs(reference)))):
+                raise ValueError(f"env form {name} steps other physics than {next(iter(forms))}: "
+                                 f"max |obs difference| {diff:.3g} after 3 steps")
             rates[name] = stepping_rate(jax.vmap(env.step), state, env.action_size, num_envs, steps, reps)
         except Exception as err:  # noqa: BLE001 - e.g. a kernel this GPU's compiler rejects
             log.exception("env form %s failed", name)
