@@ -188,6 +188,8 @@ def ceiling(num_envs: int, steps: int, reps: int, forms: dict[str, list[str]]) -
         envs_by_form[name] = env
         out[f"ours_env_steps_per_s_{name}"] = rates[name]
         log.info("ceiling, our env %s: %.0f env-steps/s", name, rates[name])
+    if not rates:  # every form failed: the errors above say why
+        return out
     best = max(rates, key=rates.get)
     out.update(best_form=best, best_form_overrides=forms[best], ours_env_steps_per_s=rates[best],
                unroll_substeps=envs_by_form[best].unroll_substeps, fused_solve=envs_by_form[best].fused_solve,
