@@ -538,6 +538,7 @@ def main(argv: list[str] | None = None) -> int:
     runs = Path(args.runs)
     skip = set(filter(None, args.skip.split(",")))
     seeds = [int(seed) for seed in args.seeds.split(",") if seed]
+    vmap_seeds = [int(seed) for seed in args.vmap_seeds.split(",") if seed]
     smoke = args.smoke
     n_envs = 16 if smoke else (args.envs or SHARED["num_envs"])
     results: dict[str, Any] = {
@@ -590,8 +591,7 @@ def main(argv: list[str] | None = None) -> int:
         ov += form_best
         try:
             ov += list(filter(None, extra.split(",")))
-            batch = [int(seed) for seed in args.vmap_seeds.split(",") if seed]
-            run = run_ours_seeds(ov, batch, args.ant_budget) if batch else run_ours(ov)
+            run = run_ours_seeds(ov, vmap_seeds, args.ant_budget) if vmap_seeds else run_ours(ov)
             results[f"variant_{name}"] = {"overrides": extra, **run}
         except Exception as err:  # noqa: BLE001 - one bad variant must not lose the others
             log.exception("variant %s failed", name)

@@ -65,13 +65,14 @@ def physics_diverged(data: mjx.Data) -> jax.Array:
     return state_nonfinite(data) | (jnp.max(jnp.abs(data.qvel)) > DIVERGED_SPEED)
 
 
-def unroll_choice(value: Any, name: str = "unroll_substeps") -> bool:
-    """The GPU-only options of `task.solver`, not MuJoCo options: true, false or "auto" (default: on
-    GPU only). `unroll_substeps` unrolls the physics substep loop in the compiled step: measured on
-    the ant, +7 % env-steps/s on an H100 (docs/bench_ppo.md) but −30 % on 2 CPU cores, where it also
-    compiles ~1.7× longer. `fused_solve` does MJX's small SPD solves in one kernel each, and
+def gpu_option(solver: dict[str, Any], name: str, default: Any) -> bool:
+    """Takes (pops) one of our GPU-only options out of `task.solver` (they are not MuJoCo options):
+    true, false or "auto" (on GPU only). `unroll_substeps` unrolls the physics substep loop in the
+    compiled step: measured on the ant, +7 % env-steps/s on an H100 (docs/bench_ppo.md) but −30 % on
+    2 CPU cores, where it also compiles ~1.7× longer. `fused_solve` does MJX's small SPD solves in one kernel each, and
     `unroll_linesearch` unrolls the Newton line search (joshua/envs/fast_mjx.py); on a CPU the fused
     kernel would run in Pallas's interpreter. Both are off by default until timed on a GPU."""
+    value = solver.pop(name, default)
     if value == "auto":
         return jax.default_backend() == "gpu"
     if not isinstance(value, bool):
@@ -165,10 +166,10 @@ class MjxEnv:
         self.spec = get_task(task.name)
         solver = dict(self.spec.default_solver or {})
         solver.update(_struct(task, "solver"))
-        self.unroll_substeps = unroll_choice(solver.pop("unroll_substeps", "auto"), "unroll_substeps")
+        self.unroll_substeps = gpu_option(solver, "unroll_substeps", "auto")
         # off until timed on a GPU (joshua/envs/fast_mjx.py)
-        self.fused_solve = unroll_choice(solver.pop("fused_solve", False), "fused_solve")
-        self.unroll_linesearch = unroll_choice(solver.pop("unroll_linesearch", False), "unroll_linesearch")
+        self.fused_solve = gpu_option(solver, "fused_solve", False)
+        self.unroll_linesearch = gpu_option(solver, "unroll_linesearch", False)
         self.substeps = int(task.physics_substeps or 1)
         control_dt = float(task.control_dt or 0.0)
         timestep = control_dt / self.substeps if control_dt else None

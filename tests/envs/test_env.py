@@ -10,7 +10,7 @@ import pytest
 from joshua.config.compose import compose_system_config
 from joshua.config.errors import ConfigError
 from joshua.envs import make_env
-from joshua.envs.core import load_model, unroll_choice
+from joshua.envs.core import gpu_option, load_model
 
 from .helpers import step_ant
 
@@ -78,9 +78,10 @@ def test_solver_settings_and_errors():
 def test_unrolled_substeps_step_the_same_physics():
     """`solver.unroll_substeps` changes how the loop compiles, not what it computes; "auto" rolls it
     on the CPU (unrolled is slower there) and any other value is a clear error."""
-    assert unroll_choice("auto") is (jax.default_backend() == "gpu") and unroll_choice(True) is True
+    assert gpu_option({}, "unroll_substeps", "auto") is (jax.default_backend() == "gpu")
+    assert gpu_option({"unroll_substeps": True}, "unroll_substeps", "auto") is True
     with pytest.raises(ConfigError, match="unroll_substeps: 'yes'; allowed: true, false, auto"):
-        unroll_choice("yes")
+        gpu_option({"unroll_substeps": "yes"}, "unroll_substeps", "auto")
     finals = []
     for unroll in (False, True):
         env, obs, _ = step_ant([f"+ai.training.task.solver.unroll_substeps={unroll}"], 3)

@@ -10,7 +10,7 @@ import pytest
 from mujoco.mjx._src import smooth, solver
 
 from joshua.config.errors import ConfigError
-from joshua.envs.core import unroll_choice
+from joshua.envs.core import gpu_option
 from joshua.envs.fast_mjx import patched, spd_solve
 
 from .helpers import step_ant
@@ -36,7 +36,7 @@ def test_the_patch_holds_only_inside_its_block():
     with patched(fused_solve=False, unroll_linesearch=False):
         assert (smooth.factor_m, smooth.solve_m, solver._update_gradient, solver._while_loop_scan) == stock
     with pytest.raises(ConfigError, match="fused_solve: 'fast'; allowed: true, false, auto"):
-        unroll_choice("fast", "fused_solve")
+        gpu_option({"fused_solve": "fast"}, "fused_solve", False)
 
 
 @pytest.mark.slow
