@@ -158,11 +158,12 @@ def probe_physics(env, state, steps: int = 3) -> np.ndarray:
     return np.asarray(state.obs)
 
 
-def ceiling(num_envs: int, steps: int, reps: int, forms: dict[str, list[str]]) -> dict[str, Any]:
+def ceiling(num_envs: int, steps: int, reps: int, forms: dict[str, list[str]], brax_env: bool = True) -> dict[str, Any]:
     """Raw stepping of our ant env in each form (`env_forms`), PPO's acting with the fastest form,
     Brax's bare ant env, and Brax's ant as its PPO steps it (with its auto-reset and episode
     wrappers). A form that fails to build or compile, or steps other physics than the first form,
-    is reported and skipped."""
+    is reported and skipped. `brax_env=False` leaves out Brax's env (two compiles fewer, for a call
+    that only compares our forms)."""
     from joshua.config.compose import compose_system_config
     from joshua.envs import make_env
 
@@ -195,6 +196,8 @@ def ceiling(num_envs: int, steps: int, reps: int, forms: dict[str, list[str]]) -
                unroll_substeps=envs_by_form[best].unroll_substeps, fused_solve=envs_by_form[best].fused_solve,
                unroll_linesearch=envs_by_form[best].unroll_linesearch)
     out["ours_acting_env_steps_per_s"] = acting_rate(envs_by_form[best], num_envs, steps, reps)
+    if not brax_env:
+        return out
     try:
         from brax import envs
 
@@ -521,7 +524,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--vmap-seeds", default="",
                         help="comma list of seeds: each variant (--variants) runs them all at once, vmapped in one "
                              "update (curves per seed, and their mean, for little more than one run's time)")
-    parser.add_argument("--skip", default="", help="comma list of parts to skip: ceiling,ours,brax,reach,pick_place")
+    parser.add_argument("--skip", default="", help="comma list of parts to skip: ceiling,ours,brax,reach,pick_place; brax_env leaves Brax's "
+                             "env out of the ceiling")
     parser.add_argument("--merge", default="",
                         help="comma list of ppo_throughput.json files of calls on one card (parts of one "
                              "measurement): write their joint summary and curves to --out, run nothing")
@@ -568,7 +572,7 @@ def main(argv: list[str] | None = None) -> int:
     if "ceiling" not in skip:
         log.info("(a) ceiling")
         results["ceiling"] = ceiling(n_envs, 20 if smoke else args.ceiling_steps, 1 if smoke else 3,
-                                     env_forms(args.unroll_check, args.fast_check))
+                                     env_forms(args.unroll_check, args.fast_check), "brax_env" not in skip)
         log.info("ceiling: %s", results["ceiling"])
         dump()
     # Brax's step count per update: batch × minibatches × unroll.
