@@ -131,17 +131,21 @@ FAST_FORMS = {"stock": (), "fused": ("fused_solve",), "ls": ("unroll_linesearch"
               "fused_ls": ("fused_solve", "unroll_linesearch")}
 
 
-def env_forms(unroll_check: bool, fast_check: bool) -> dict[str, list[str]]:
+def env_forms(unroll_check: bool, fast_check: bool, fast_forms: str = "") -> dict[str, list[str]]:
     """The forms of our env to time (same physics, other compiled code): the substep loop rolled and
     unrolled (--unroll-check); stock MJX, the fused SPD solves, the unrolled line search and both
-    (--fast-check, joshua/envs/fast_mjx.py); else the defaults."""
+    (--fast-check, joshua/envs/fast_mjx.py; `fast_forms` a comma list of FAST_FORMS names, all when
+    empty); else the defaults."""
+    chosen = [f for f in fast_forms.split(",") if f] or list(FAST_FORMS)
+    if unknown := set(chosen) - set(FAST_FORMS):
+        raise ValueError(f"--fast-forms: unknown {sorted(unknown)}; allowed: {', '.join(FAST_FORMS)}")
     forms: dict[str, list[str]] = {"default": []}
     if unroll_check:
         forms = {f"unroll_{str(u).lower()}": [f"+ai.training.task.solver.unroll_substeps={u}"] for u in (False, True)}
     if fast_check:
         forms = {f"{name}_{fast}".removeprefix("default_"):
                  [*ov, *(f"+ai.training.task.solver.{option}={option in on}" for option in FAST_FORMS["fused_ls"])]
-                 for name, ov in forms.items() for fast, on in FAST_FORMS.items()}
+                 for name, ov in forms.items() for fast, on in FAST_FORMS.items() if fast in chosen}
     return forms
 
 
@@ -505,6 +509,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--fast-check", action="store_true",
                         help="time stock MJX, the fused SPD solves, the unrolled line search and both "
                              "(solver.fused_solve / unroll_linesearch); our runs take the fastest")
+    parser.add_argument("--fast-forms", default="",
+                        help="with --fast-check, the comma list of forms to time (of stock,fused,ls,fused_ls; "
+                             "all when empty); the first is the physics reference")
     parser.add_argument("--task-log-interval", type=int, default=20)
     parser.add_argument("--equivalence-only", action="store_true",
                         help="only compare our ant with Brax's step for step (cheap; CPU is fine)")
@@ -572,7 +579,8 @@ def main(argv: list[str] | None = None) -> int:
     if "ceiling" not in skip:
         log.info("(a) ceiling")
         results["ceiling"] = ceiling(n_envs, 20 if smoke else args.ceiling_steps, 1 if smoke else 3,
-                                     env_forms(args.unroll_check, args.fast_check), "brax_env" not in skip)
+                                     env_forms(args.unroll_check, args.fast_check, args.fast_forms),
+                                     "brax_env" not in skip)
         log.info("ceiling: %s", results["ceiling"])
         dump()
     # Brax's step count per update: batch × minibatches × unroll.
