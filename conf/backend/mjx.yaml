@@ -30,6 +30,7 @@ backend:
   flat_params: true             # the minibatch steps carry parameters and Adam moments as one flat vector (false: the tree)
   segment_length: 0             # >0: Brax's per-minibatch GAE on segments of this many steps
   recompute_advantages: false   # true: GAE again with the current value function before every epoch
+  advantage_form: gae           # or vtrace (Brax's policy advantage: r + γ·G^λ(next) − V)
   policy_distribution: gaussian  # or tanh_normal (Brax's squashed Gaussian with a per-state std)
   target_kl: 0.0                # 0 = no early stop
   init_log_std: 0.0

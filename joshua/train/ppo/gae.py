@@ -1,10 +1,13 @@
 """Generalized Advantage Estimation with time-limit truncation (Brax's convention: a truncated
-step neither bootstraps across the reset nor contributes a learning signal)."""
+step neither bootstraps across the reset nor contributes a learning signal), and Brax's policy
+advantage on the same λ-returns."""
 
 from __future__ import annotations
 
 import jax
 import jax.numpy as jnp
+
+ADVANTAGE_FORMS = ("gae", "vtrace")
 
 
 def compute_gae(
@@ -15,10 +18,15 @@ def compute_gae(
     truncations: jax.Array,
     gamma: float,
     gae_lambda: float,
+    form: str = "gae",
 ) -> tuple[jax.Array, jax.Array]:
     """Time-major (T, ...) arrays; `values[t] = V(obs_t)`, `dones[t]` / `truncations[t]` say that
-    the step from obs_t ended the episode (by termination / by time). Returns (advantages,
-    value targets)."""
+    the step from obs_t ended the episode (by termination / by time). Returns (advantages, value
+    targets); the targets are the λ-returns G^λ_t. `form` "gae": advantage G^λ_t − V_t; "vtrace":
+    r_t + γ·G^λ_{t+1} − V_t, Brax's PPO (brax/training/agents/ppo/losses.py, after IMPALA's
+    V-trace), which weighs the next step's λ-return fully instead of by λ."""
+    if form not in ADVANTAGE_FORMS:
+        raise ValueError(f"advantage form {form!r}: allowed {', '.join(ADVANTAGE_FORMS)}")
     next_values = jnp.concatenate([values[1:], bootstrap_value[None]], axis=0)
     terminations = dones * (1.0 - truncations)
     keep = 1.0 - truncations
@@ -32,4 +40,8 @@ def compute_gae(
     _, advantages = jax.lax.scan(
         backward, jnp.zeros_like(bootstrap_value), (deltas, dones, keep), reverse=True
     )
-    return advantages, advantages + values
+    targets = advantages + values
+    if form == "vtrace":
+        next_targets = jnp.concatenate([targets[1:], bootstrap_value[None]], axis=0)
+        advantages = (rewards + gamma * (1.0 - terminations) * next_targets - values) * keep
+    return advantages, targets

@@ -23,7 +23,7 @@ from jax.sharding import Mesh, NamedSharding
 from jax.sharding import PartitionSpec as P
 
 from joshua.envs.core import EnvState, MjxEnv
-from joshua.train.ppo.gae import compute_gae
+from joshua.train.ppo.gae import ADVANTAGE_FORMS, compute_gae
 from joshua.train.ppo.loss import KL_STAT, STATS, normalize_advantages, ppo_loss, segment_ppo_loss
 from joshua.train.ppo.networks import DISTRIBUTIONS, INITS, ActorCritic, Normalizer
 from joshua.train.ppo.rollout import collect, episode_metrics
@@ -77,6 +77,7 @@ class PPOSettings:
     flat_params: bool = True              # the minibatch steps carry parameters as one flat vector
     network_init: str = "orthogonal"      # or "lecun_uniform" (Brax's initial weights)
     recompute_advantages: bool = False    # GAE again with the current value function before every epoch
+    advantage_form: str = "gae"           # or "vtrace" (Brax's policy advantage, joshua/train/ppo/gae.py)
 
 
     def __post_init__(self) -> None:
@@ -87,6 +88,9 @@ class PPOSettings:
         if self.policy_distribution not in DISTRIBUTIONS:
             raise ValueError(f"ai.training.ppo.policy_distribution {self.policy_distribution!r}: allowed "
                              f"{', '.join(DISTRIBUTIONS)}")
+        if self.advantage_form not in ADVANTAGE_FORMS:
+            raise ValueError(f"ai.training.ppo.advantage_form {self.advantage_form!r}: allowed "
+                             f"{', '.join(ADVANTAGE_FORMS)}")
         if self.network_init not in INITS:
             raise ValueError(f"ai.training.ppo.network_init {self.network_init!r}: allowed {', '.join(INITS)}")
         if self.segment_length and self.num_steps % self.segment_length:
@@ -298,7 +302,7 @@ def make_update(env: MjxEnv, cfg: PPOSettings, mesh: Mesh, seeds: int = 0):
 
     def gae(rewards, values, bootstrap, dones, truncations):
         return compute_gae(rewards * cfg.reward_scale, values, bootstrap, dones, truncations, cfg.gamma,
-                           cfg.gae_lambda)
+                           cfg.gae_lambda, cfg.advantage_form)
 
     def with_current_advantages(packed: jax.Array, columns: Columns, params: Any, unroll: dict[str, jax.Array]
                                 ) -> jax.Array:
