@@ -95,3 +95,16 @@ def test_segment_loss_is_braxs_ppo_loss(form):
     assert float(our_stats["loss/policy"]) == pytest.approx(float(metrics["policy_loss"]), rel=1e-4, abs=1e-5)
     for ours_leaf, brax_leaf in zip(jax.tree.leaves(as_brax(grads)), jax.tree.leaves(brax_grads), strict=True):
         np.testing.assert_allclose(np.asarray(ours_leaf), np.asarray(brax_leaf), rtol=2e-3, atol=1e-5)
+
+
+def test_the_brax_replica_is_a_set_of_overrides():
+    """The bench's Brax-replica variant (docs/gpu_runbook.md, 3c) composes to the settings above."""
+    from joshua.config.compose import compose_system_config
+    from joshua.train.trainer import ppo_settings
+
+    replica = ["backend.segment_length=5", "backend.policy_distribution=tanh_normal",
+               "backend.network_init=lecun_uniform", "+backend.adam_eps=1e-8", "backend.advantage_form=vtrace"]
+    cfg = ppo_settings(compose_system_config("train", ["task=ant", *replica]).ai.training.ppo)
+    assert (cfg.segment_length, cfg.policy_distribution, cfg.network_init) == (5, "tanh_normal", "lecun_uniform")
+    assert cfg.adam_eps == 1e-8 and cfg.advantage_form == "vtrace" and cfg.squash
+    assert ppo_settings(compose_system_config("train", ["task=ant"]).ai.training.ppo).advantage_form == "gae"
