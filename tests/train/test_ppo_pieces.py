@@ -65,6 +65,20 @@ def test_vtrace_advantage_is_braxs_and_the_targets_are_shared():
         PPOSettings(advantage_form="vtrac")
 
 
+def test_short_gae_is_straight_line_code():
+    """Brax's scheme runs GAE on 5-step segments in every minibatch: unrolled, it lowers without a
+    device loop (a loop trip per step costs kernels and a host sync on a GPU); 80 steps stay a loop."""
+    from functools import partial
+
+    gae = jax.jit(partial(compute_gae, gamma=0.97, gae_lambda=0.95))
+
+    def lowered(steps: int) -> str:
+        t = jnp.zeros((steps, 4))
+        return gae.lower(t, t, jnp.zeros(4), t, t).as_text()
+
+    assert "while" not in lowered(5) and "while" in lowered(80)
+
+
 def test_policy_and_value_loss_clipping():
     ratio = jnp.array([1.5, 0.5, 1.0])
     adv = jnp.array([1.0, 1.0, -1.0])

@@ -8,6 +8,7 @@ import jax
 import jax.numpy as jnp
 
 ADVANTAGE_FORMS = ("gae", "vtrace")
+FULL_UNROLL_MAX = 16  # recursions this short are unrolled (Brax's 5-step segments); longer ones stay a loop
 
 
 def compute_gae(
@@ -37,8 +38,14 @@ def compute_gae(
         acc = delta + gamma * gae_lambda * (1.0 - done) * kept * acc
         return acc, acc
 
+    # A short recursion unrolled is straight-line elementwise code that XLA fuses, where a rolled
+    # scan is a device loop of a few tiny kernels per step: Brax's scheme runs it on 5-step segments
+    # in every minibatch. An 80-step unroll stays rolled (once per update; unrolled it compiles
+    # slowly and still makes a kernel per step).
+    steps = rewards.shape[0]
     _, advantages = jax.lax.scan(
-        backward, jnp.zeros_like(bootstrap_value), (deltas, dones, keep), reverse=True
+        backward, jnp.zeros_like(bootstrap_value), (deltas, dones, keep), reverse=True,
+        unroll=steps if steps <= FULL_UNROLL_MAX else 1,
     )
     targets = advantages + values
     if form == "vtrace":
