@@ -531,8 +531,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--vmap-seeds", default="",
                         help="comma list of seeds: each variant (--variants) runs them all at once, vmapped in one "
                              "update (curves per seed, and their mean, for little more than one run's time)")
-    parser.add_argument("--skip", default="", help="comma list of parts to skip: ceiling,ours,brax,reach,pick_place; brax_env leaves Brax's "
-                             "env out of the ceiling")
+    parser.add_argument("--skip", default="",
+                        help="comma list of parts to skip: ceiling,ours,brax,reach,pick_place; brax_env leaves "
+                             "Brax's env out of the ceiling")
     parser.add_argument("--merge", default="",
                         help="comma list of ppo_throughput.json files of calls on one card (parts of one "
                              "measurement): write their joint summary and curves to --out, run nothing")

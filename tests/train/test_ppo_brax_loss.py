@@ -1,5 +1,5 @@
 """The Brax replica (segment_length > 0, tanh_normal, lecun_uniform, advantage_form vtrace) against
-Brax's own PPO loss (brax 0.14.2, installed): the same weights, normaliser and minibatch give the
+Brax's own GAE and PPO loss (brax 0.14.2, installed): the same weights, normaliser and minibatch give the
 same loss and the same gradient. The entropy bonus is left out (ent_coef 0): Brax estimates it from
 a fresh sample, ours from the rollout's, which agree only in expectation."""
 
@@ -14,6 +14,7 @@ from flax import linen as nn
 from joshua.train.ppo.gae import compute_gae
 from joshua.train.ppo.loss import segment_ppo_loss
 from joshua.train.ppo.networks import ActorCritic, Normalizer, gaussian_log_prob, tanh_log_det_jacobian
+from joshua.train.ppo.update import PPOSettings
 
 brax_losses = pytest.importorskip("brax.training.agents.ppo.losses")
 from brax.training import types  # noqa: E402
@@ -32,6 +33,31 @@ def as_brax(params: dict) -> brax_losses.PPONetworkParams:
         return {"params": {"hidden_0": p[trunk]["Dense_0"], "hidden_1": p[trunk]["Dense_1"], "hidden_2": p[head]}}
 
     return brax_losses.PPONetworkParams(policy=mlp("actor", "Dense_0"), value=mlp("critic", "Dense_1"))
+
+
+def test_vtrace_advantage_is_braxs_and_the_targets_are_shared():
+    """advantage_form "vtrace" is Brax's own compute_gae: the same value targets as "gae",
+    advantages r_t + γ·G^λ_{t+1} − V_t, across terminations and truncations."""
+    g, lam = 0.97, 0.95
+    keys = jax.random.split(jax.random.PRNGKey(7), 4)
+    rewards = jax.random.normal(keys[0], (6, 5))
+    values = jax.random.normal(keys[1], (6, 5))
+    boot = jax.random.normal(keys[2], (5,))
+    ends = jax.random.randint(keys[3], (6, 5), 0, 3)  # 0 running, 1 terminated, 2 truncated
+    truncation = (ends == 2).astype(jnp.float32)
+    done = (ends > 0).astype(jnp.float32)
+    assert float(truncation.sum()) > 0 and float((ends == 1).sum()) > 0
+    target_brax, adv_brax = brax_losses.compute_gae(truncation, done * (1 - truncation), rewards, values, boot, lam, g)
+    adv, target = compute_gae(rewards, values, boot, done, truncation, g, lam, "vtrace")
+    np.testing.assert_allclose(adv, adv_brax, rtol=1e-5, atol=1e-6)
+    np.testing.assert_allclose(target, target_brax, rtol=1e-5, atol=1e-6)
+    adv_gae, target_gae = compute_gae(rewards, values, boot, done, truncation, g, lam)
+    np.testing.assert_allclose(target_gae, target_brax, rtol=1e-5, atol=1e-6)
+    assert float(jnp.max(jnp.abs(adv_gae - adv_brax))) > 1e-2  # another estimator, on the same targets
+    with pytest.raises(ValueError, match="allowed gae, vtrace"):
+        compute_gae(rewards, values, boot, done, truncation, g, lam, "retrace")
+    with pytest.raises(ValueError, match="ai.training.ppo.advantage_form"):
+        PPOSettings(advantage_form="vtrac")
 
 
 @pytest.mark.parametrize("form", ["vtrace", "gae"])

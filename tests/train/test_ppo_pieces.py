@@ -12,7 +12,6 @@ import pytest
 from joshua.train.ppo.gae import compute_gae
 from joshua.train.ppo.loss import normalize_advantages, policy_loss, ppo_loss, value_loss
 from joshua.train.ppo.networks import ActorCritic, Normalizer, gaussian_entropy, gaussian_log_prob
-from joshua.train.ppo.update import PPOSettings
 
 
 def test_gae_hand_computed():
@@ -36,33 +35,6 @@ def test_gae_hand_computed():
     # truncation at t=1: the step carries no signal and nothing flows across it
     adv, _ = compute_gae(rewards, values, boot, dones, jnp.array([[0.0], [1.0], [0.0]]), g, lam)
     np.testing.assert_allclose(adv[:, 0], [d[0], 0.0, d[2]], rtol=1e-6)
-
-
-def test_vtrace_advantage_is_braxs_and_the_targets_are_shared():
-    """advantage_form "vtrace" is Brax's own compute_gae (brax 0.14, installed): the same value
-    targets as "gae", advantages r_t + γ·G^λ_{t+1} − V_t, across terminations and truncations."""
-    from brax.training.agents.ppo.losses import compute_gae as brax_gae
-
-    g, lam = 0.97, 0.95
-    keys = jax.random.split(jax.random.PRNGKey(7), 4)
-    rewards = jax.random.normal(keys[0], (6, 5))
-    values = jax.random.normal(keys[1], (6, 5))
-    boot = jax.random.normal(keys[2], (5,))
-    ends = jax.random.randint(keys[3], (6, 5), 0, 3)  # 0 running, 1 terminated, 2 truncated
-    truncation = (ends == 2).astype(jnp.float32)
-    done = (ends > 0).astype(jnp.float32)
-    assert float(truncation.sum()) > 0 and float((ends == 1).sum()) > 0
-    target_brax, adv_brax = brax_gae(truncation, done * (1 - truncation), rewards, values, boot, lam, g)
-    adv, target = compute_gae(rewards, values, boot, done, truncation, g, lam, "vtrace")
-    np.testing.assert_allclose(adv, adv_brax, rtol=1e-5, atol=1e-6)
-    np.testing.assert_allclose(target, target_brax, rtol=1e-5, atol=1e-6)
-    adv_gae, target_gae = compute_gae(rewards, values, boot, done, truncation, g, lam)
-    np.testing.assert_allclose(target_gae, target_brax, rtol=1e-5, atol=1e-6)
-    assert float(jnp.max(jnp.abs(adv_gae - adv_brax))) > 1e-2  # another estimator, on the same targets
-    with pytest.raises(ValueError, match="allowed gae, vtrace"):
-        compute_gae(rewards, values, boot, done, truncation, g, lam, "retrace")
-    with pytest.raises(ValueError, match="ai.training.ppo.advantage_form"):
-        PPOSettings(advantage_form="vtrac")
 
 
 def test_short_gae_is_straight_line_code():
