@@ -26,6 +26,7 @@ import platform
 import statistics
 import sys
 import time
+from collections.abc import Callable
 from functools import partial
 from pathlib import Path
 from typing import Any
@@ -141,10 +142,10 @@ def env_forms(unroll_check: bool, fast_check: bool, fast_forms: str = "") -> dic
         raise ValueError(f"--fast-forms: unknown {sorted(unknown)}; allowed: {', '.join(FAST_FORMS)}")
     forms: dict[str, list[str]] = {"default": []}
     if unroll_check:
-        forms = {f"unroll_{str(u).lower()}": [f"+ai.training.task.solver.unroll_substeps={u}"] for u in (False, True)}
+        forms = {f"unroll_{str(u).lower()}": [f"++ai.training.task.solver.unroll_substeps={u}"] for u in (False, True)}
     if fast_check:
         forms = {f"{name}_{fast}".removeprefix("default_"):
-                 [*ov, *(f"+ai.training.task.solver.{option}={option in on}" for option in FAST_FORMS["fused_ls"])]
+                 [*ov, *(f"++ai.training.task.solver.{option}={option in on}" for option in FAST_FORMS["fused_ls"])]
                  for name, ov in forms.items() for fast, on in FAST_FORMS.items() if fast in chosen}
     return forms
 
@@ -162,12 +163,14 @@ def probe_physics(env, state, steps: int = 3) -> np.ndarray:
     return np.asarray(state.obs)
 
 
-def ceiling(num_envs: int, steps: int, reps: int, forms: dict[str, list[str]], brax_env: bool = True) -> dict[str, Any]:
+def ceiling(num_envs: int, steps: int, reps: int, forms: dict[str, list[str]], brax_env: bool = True,
+            on_progress: Callable[[dict[str, Any]], None] | None = None) -> dict[str, Any]:
     """Raw stepping of our ant env in each form (`env_forms`), PPO's acting with the fastest form,
     Brax's bare ant env, and Brax's ant as its PPO steps it (with its auto-reset and episode
     wrappers). A form that fails to build or compile, or steps other physics than the first form,
     is reported and skipped. `brax_env=False` leaves out Brax's env (two compiles fewer, for a call
-    that only compares our forms)."""
+    that only compares our forms). `on_progress` gets the results so far after each form, so a call
+    cut short keeps the forms it timed."""
     from joshua.config.compose import compose_system_config
     from joshua.envs import make_env
 
@@ -193,6 +196,8 @@ def ceiling(num_envs: int, steps: int, reps: int, forms: dict[str, list[str]], b
         envs_by_form[name] = env
         out[f"ours_env_steps_per_s_{name}"] = rates[name]
         log.info("ceiling, our env %s: %.0f env-steps/s", name, rates[name])
+        if on_progress:
+            on_progress(out)
     if not rates:  # every form failed: the errors above say why
         return out
     best = max(rates, key=rates.get)
@@ -449,7 +454,8 @@ def plot(results: dict[str, Any], out: Path) -> list[str]:
     import matplotlib.pyplot as plt
 
     written = []
-    if side_runs(results, "ours") or side_runs(results, "brax"):
+    variants = {k.removeprefix("variant_"): v for k, v in results.items() if k.startswith("variant_") and v.get("history")}
+    if side_runs(results, "ours") or side_runs(results, "brax") or variants:
         fig, ax = plt.subplots(figsize=(6, 4))
         for side, metric, style, label in (("ours", "eval/episode_return", "o-", "ours (eval)"),
                                            ("brax", "eval/episode_reward", "s-", "Brax PPO (eval)")):
@@ -457,6 +463,11 @@ def plot(results: dict[str, Any], out: Path) -> list[str]:
                 h = [r for r in run.get("history", []) if metric in r]
                 ax.plot([r["env_steps"] / 1e6 for r in h], [r[metric] for r in h], style, alpha=1.0 if i == 0 else 0.4,
                         color="C0" if side == "ours" else "C1", label=label if i == 0 else None)
+        for i, (name, run) in enumerate(variants.items()):  # --variants; with --vmap-seeds, the seeds' mean
+            h = [r for r in run["history"] if "eval/episode_return" in r]
+            seeds = len(run.get("seeds") or [])
+            ax.plot([r["env_steps"] / 1e6 for r in h], [r["eval/episode_return"] for r in h], "^--", color=f"C{2 + i}",
+                    label=f"ours, {name} (eval" + (f", mean of {seeds} seeds)" if seeds else ")"))
         ax.set_xlabel("env steps (M)")
         ax.set_ylabel("ant eval return (1000-step episode)")
         ax.set_title(f"ant, 2048 envs, 256-256 — {results['device']}")
@@ -581,7 +592,8 @@ def main(argv: list[str] | None = None) -> int:
         log.info("(a) ceiling")
         results["ceiling"] = ceiling(n_envs, 20 if smoke else args.ceiling_steps, 1 if smoke else 3,
                                      env_forms(args.unroll_check, args.fast_check, args.fast_forms),
-                                     "brax_env" not in skip)
+                                     "brax_env" not in skip,
+                                     on_progress=lambda part: (results.__setitem__("ceiling", part), dump()))
         log.info("ceiling: %s", results["ceiling"])
         dump()
     # Brax's step count per update: batch × minibatches × unroll.

@@ -15,7 +15,8 @@ physics_substeps: 2
 episode_length: 900
 auto_reset: cached               # no reset randomisation: a fresh start equals the cached one
 # RK4: semi-implicit Euler diverges at 1/120 s for nv_ant's light legs under 30 N·m (isaac_ant.py)
-solver: {solver: newton, iterations: 1, ls_iterations: 4, eulerdamp: false, integrator: rk4}
+solver: {solver: newton, iterations: 1, ls_iterations: 4, eulerdamp: false, integrator: rk4,
+        fused_solve: false}   # the ant.yaml key, kept off here: untimed on this task
 params: {joint_gear: 15.0, action_scale: 0.5, effort_limit: 30.0, start_height: 0.5, target: [1000.0, 0.0, 0.0],
          observation_size: 36, action_size: 8}   # AntEnvCfg observation_space, action_space
 observations:

@@ -71,7 +71,8 @@ def gpu_option(solver: dict[str, Any], name: str, default: Any) -> bool:
     compiled step: measured on the ant, +7 % env-steps/s on an H100 (docs/bench_ppo.md) but −30 % on
     2 CPU cores, where it also compiles ~1.7× longer. `fused_solve` does MJX's small SPD solves in one kernel each, and
     `unroll_linesearch` unrolls the Newton line search (joshua/envs/fast_mjx.py); on a CPU the fused
-    kernel would run in Pallas's interpreter. Both are off by default until timed on a GPU."""
+    kernel would run in Pallas's interpreter. `fused_solve` stepped the ant 19 % faster on an H100 and
+    the ant task turns it on (`auto`); elsewhere both stay off until a GPU times them there."""
     value = solver.pop(name, default)
     if value == "auto":
         return jax.default_backend() == "gpu"
@@ -167,7 +168,7 @@ class MjxEnv:
         solver = dict(self.spec.default_solver or {})
         solver.update(_struct(task, "solver"))
         self.unroll_substeps = gpu_option(solver, "unroll_substeps", "auto")
-        # off until timed on a GPU (joshua/envs/fast_mjx.py)
+        # off unless the task turns them on (the ant: fused_solve auto; joshua/envs/fast_mjx.py)
         self.fused_solve = gpu_option(solver, "fused_solve", False)
         self.unroll_linesearch = gpu_option(solver, "unroll_linesearch", False)
         self.substeps = int(task.physics_substeps or 1)

@@ -84,7 +84,7 @@ def test_unrolled_substeps_step_the_same_physics():
         gpu_option({"unroll_substeps": "yes"}, "unroll_substeps", "auto")
     finals = []
     for unroll in (False, True):
-        env, obs, _ = step_ant([f"+ai.training.task.solver.unroll_substeps={unroll}"], 3)
+        env, obs, _ = step_ant([f"++ai.training.task.solver.unroll_substeps={unroll}"], 3)
         assert env.unroll_substeps is unroll
         finals.append(obs)
     np.testing.assert_allclose(finals[0], finals[1], atol=1e-4)

@@ -46,7 +46,7 @@ def test_fast_forms_step_the_same_ant(option):
     fast form, from the same states with the same actions: the same observations and rewards."""
     finals = []
     for on in (False, True):
-        env, obs, rewards = step_ant([f"+ai.training.task.solver.{option}={on}"], 4, envs=3, random_actions=True)
+        env, obs, rewards = step_ant([f"++ai.training.task.solver.{option}={on}"], 4, envs=3, random_actions=True)
         assert getattr(env, option) is on
         finals.append((obs, rewards))
     assert np.abs(finals[0][0]).max() > 0.1  # the ant moved

@@ -123,8 +123,9 @@ def test_segment_loss_is_braxs_ppo_loss(form):
         np.testing.assert_allclose(np.asarray(ours_leaf), np.asarray(brax_leaf), rtol=2e-3, atol=1e-5)
 
 
-def test_the_brax_replica_is_a_set_of_overrides():
-    """The bench's Brax-replica variant (docs/gpu_runbook.md, 3c) composes to the settings above."""
+def test_the_brax_replica_is_a_set_of_overrides_and_an_experiment():
+    """The bench's Brax-replica variant (docs/gpu_runbook.md, 3c) composes to the settings above, and
+    `experiment=ant_brax` is that replica with the bench's shared (Brax's published) hyperparameters."""
     from joshua.config.compose import compose_system_config
     from joshua.train.trainer import ppo_settings
 
@@ -134,3 +135,12 @@ def test_the_brax_replica_is_a_set_of_overrides():
     assert (cfg.segment_length, cfg.policy_distribution, cfg.network_init) == (5, "tanh_normal", "lecun_uniform")
     assert cfg.adam_eps == 1e-8 and cfg.advantage_form == "vtrace" and cfg.squash
     assert ppo_settings(compose_system_config("train", ["task=ant"]).ai.training.ppo).advantage_form == "gae"
+
+    training = compose_system_config("train", ["experiment=ant_brax"]).ai.training
+    brax = ppo_settings(training.ppo)
+    assert training.task.name == "ant"
+    for name in ("segment_length", "policy_distribution", "network_init", "adam_eps", "advantage_form"):
+        assert getattr(brax, name) == getattr(cfg, name), name
+    assert (brax.num_envs, brax.num_steps, brax.update_epochs, brax.num_minibatches) == (2048, 80, 4, 32)
+    assert (brax.gamma, brax.gae_lambda, brax.clip_coef, brax.ent_coef) == pytest.approx((GAMMA, LAMBDA, CLIP, 0.01))
+    assert (brax.reward_scale, brax.learning_rate, brax.max_grad_norm) == pytest.approx((REWARD_SCALE, 3e-4, 0.0))
