@@ -31,6 +31,7 @@ backend:
   segment_length: 0             # >0: Brax's per-minibatch GAE on segments of this many steps
   recompute_advantages: false   # true: GAE again with the current value function before every epoch
   advantage_form: gae           # or vtrace (Brax's policy advantage: r + γ·G^λ(next) − V)
+  obs_clip: 10.0                # ± clip of normalised observations (CleanRL); < 0: none (Brax)
   policy_distribution: gaussian  # or tanh_normal (Brax's squashed Gaussian with a per-state std)
   target_kl: 0.0                # 0 = no early stop
   init_log_std: 0.0

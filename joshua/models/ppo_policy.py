@@ -192,6 +192,8 @@ class PPOPolicyModel(ModelBase):
         norm = state["normalizer"]
         self.obs_mean = np.asarray(norm["mean"], dtype=np.float64)
         self.obs_std = np.sqrt(np.asarray(norm["var"], dtype=np.float64) + 1e-8)
+        clip = float(self.metadata.get("ppo", {}).get("obs_clip", 10.0))  # as in training: < 0 is none
+        self.obs_clip = clip if clip > 0 else np.inf
         self.builder = ObservationBuilder(self.metadata)
         self.center = np.asarray(self.metadata["action_center"])
         self.scale = np.asarray(self.metadata["action_scale"])
@@ -211,7 +213,7 @@ class PPOPolicyModel(ModelBase):
         return {"obs": self.builder(observation)}
 
     def preprocess_input(self, raw_input: dict) -> np.ndarray:
-        return np.clip((raw_input["obs"] - self.obs_mean) / self.obs_std, -10.0, 10.0)
+        return np.clip((raw_input["obs"] - self.obs_mean) / self.obs_std, -self.obs_clip, self.obs_clip)
 
     def inference(self, processed_input: np.ndarray) -> np.ndarray:
         mean, log_std, _ = self.network(processed_input)

@@ -101,6 +101,24 @@ def test_normalizer_matches_numpy():
     assert np.abs(np.asarray(norm(jnp.asarray(both))).mean(0)).max() < 1e-3
 
 
+def test_observation_clip_is_cleanrls_or_none():
+    """Normalised observations clip at ±10 (CleanRL) by default; backend.obs_clip < 0 leaves them
+    unclipped (Brax's PPO), through updates, jit and the train state built from the settings."""
+    from joshua.config.compose import compose_system_config
+    from joshua.envs import make_env
+    from joshua.train.ppo.update import init_train_state
+    from joshua.train.trainer import ppo_settings
+
+    data = jnp.asarray(np.random.default_rng(0).normal(0.0, 1.0, (1000, 2)), jnp.float32)
+    outlier = jnp.asarray([[50.0, -50.0]])
+    clipped, unclipped = Normalizer.create(2).update(data), Normalizer.create(2, math.inf).update(data)
+    np.testing.assert_allclose(clipped(outlier), [[10.0, -10.0]])
+    assert float(jnp.abs(jax.jit(lambda norm, x: norm(x))(unclipped, outlier)).min()) > 40
+    for overrides, clip in (([], 10.0), (["backend.obs_clip=-1"], math.inf)):
+        training = compose_system_config("train", ["task=reach", *overrides]).ai.training
+        assert init_train_state(make_env(training.task), ppo_settings(training.ppo), 0).normalizer.clip == clip
+
+
 def test_stacked_trunks_compute_the_two_separate_mlps():
     """The stacked layout is the separate actor and critic, slice for slice; the deployed numpy
     forward reads either layout."""

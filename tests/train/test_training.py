@@ -57,6 +57,7 @@ def test_checkpoint_loads_into_identical_actions(first_run):
     norm = Normalizer(jnp.asarray(state["normalizer"]["mean"]), jnp.asarray(state["normalizer"]["var"]),
                       jnp.asarray(state["normalizer"]["count"]))
     model = build_model(joshua_pb2.ModelConfig(type=joshua_pb2.PPO_POLICY, checkpoint=str(out), action_dim=7))
+    assert model.obs_clip == meta["ppo"]["obs_clip"] == norm.clip == 10.0  # deployed as trained
     rng = np.random.default_rng(0)
     for _ in range(3):
         q = np.array(meta["action_center"]) + rng.uniform(-0.3, 0.3, 7)

@@ -127,17 +127,20 @@ def gaussian_entropy(log_std: jax.Array) -> jax.Array:
 
 @struct.dataclass
 class Normalizer:
-    """Running mean/variance of observations (parallel Welford; summed over devices)."""
+    """Running mean/variance of observations (parallel Welford; summed over devices). Normalised
+    observations are clipped to ±`clip` (CleanRL's 10); `clip` = inf leaves them as they are (Brax's
+    PPO normalises without clipping)."""
 
     mean: jax.Array
     var: jax.Array
     count: jax.Array
+    clip: float = struct.field(pytree_node=False, default=10.0)
 
     @classmethod
-    def create(cls, size: int) -> Normalizer:
+    def create(cls, size: int, clip: float = 10.0) -> Normalizer:
         # a strongly typed count: a weak one turns strong after the first update, and the jitted
         # update would compile a second time for the changed input type
-        return cls(jnp.zeros(size), jnp.ones(size), jnp.asarray(1e-4, jnp.float32))
+        return cls(jnp.zeros(size), jnp.ones(size), jnp.asarray(1e-4, jnp.float32), clip)
 
     def update(self, batch: jax.Array, axis_name: str | None = None) -> Normalizer:
         x = batch.reshape(-1, batch.shape[-1])
@@ -151,7 +154,8 @@ class Normalizer:
         delta = b_mean - self.mean
         mean = self.mean + delta * n / count
         m2 = self.var * self.count + b_var * n + jnp.square(delta) * self.count * n / count
-        return Normalizer(mean, m2 / count, count)
+        return Normalizer(mean, m2 / count, count, self.clip)
 
-    def __call__(self, obs: jax.Array, clip: float = 10.0) -> jax.Array:
-        return jnp.clip((obs - self.mean) / jnp.sqrt(self.var + 1e-8), -clip, clip)
+    def __call__(self, obs: jax.Array) -> jax.Array:
+        normalised = (obs - self.mean) / jnp.sqrt(self.var + 1e-8)
+        return normalised if math.isinf(self.clip) else jnp.clip(normalised, -self.clip, self.clip)

@@ -9,6 +9,7 @@ the update reuses their buffers.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from functools import partial
 from typing import Any
@@ -78,6 +79,7 @@ class PPOSettings:
     network_init: str = "orthogonal"      # or "lecun_uniform" (Brax's initial weights)
     recompute_advantages: bool = False    # GAE again with the current value function before every epoch
     advantage_form: str = "gae"           # or "vtrace" (Brax's policy advantage, joshua/train/ppo/gae.py)
+    obs_clip: float = 10.0                # ± clip of normalised observations (CleanRL); < 0: none (Brax)
 
 
     def __post_init__(self) -> None:
@@ -153,7 +155,7 @@ def init_train_state(env: MjxEnv, cfg: PPOSettings, seed: int) -> TrainState:
     return TrainState(
         params=params,
         opt_state=make_optimizer(cfg).init(ravel_pytree(params)[0] if cfg.flat_params else params),
-        normalizer=Normalizer.create(env.observation_size),
+        normalizer=Normalizer.create(env.observation_size, cfg.obs_clip if cfg.obs_clip > 0 else math.inf),
         key=key,
         env_steps=jnp.zeros((), jnp.int64 if jax.config.jax_enable_x64 else jnp.int32),
         update=jnp.zeros((), jnp.int32),
