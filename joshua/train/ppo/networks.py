@@ -125,6 +125,12 @@ def gaussian_entropy(log_std: jax.Array) -> jax.Array:
     return jnp.sum(log_std + 0.5 * LOG_2PI_E, axis=-1)
 
 
+def observation_clip(obs_clip: float) -> float:
+    """The bound that the `backend.obs_clip` setting means: itself, or inf (no clipping) when < 0.
+    Training and the deployed policy both read the setting through this."""
+    return obs_clip if obs_clip > 0 else math.inf
+
+
 @struct.dataclass
 class Normalizer:
     """Running mean/variance of observations (parallel Welford; summed over devices). Normalised

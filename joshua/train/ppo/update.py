@@ -9,7 +9,6 @@ the update reuses their buffers.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from functools import partial
 from typing import Any
@@ -26,7 +25,7 @@ from jax.sharding import PartitionSpec as P
 from joshua.envs.core import EnvState, MjxEnv
 from joshua.train.ppo.gae import ADVANTAGE_FORMS, compute_gae
 from joshua.train.ppo.loss import KL_STAT, STATS, normalize_advantages, ppo_loss, segment_ppo_loss
-from joshua.train.ppo.networks import DISTRIBUTIONS, INITS, ActorCritic, Normalizer
+from joshua.train.ppo.networks import DISTRIBUTIONS, INITS, ActorCritic, Normalizer, observation_clip
 from joshua.train.ppo.rollout import collect, episode_metrics
 from joshua.train.ppo.schedule import (
     SCHEDULES,
@@ -155,7 +154,7 @@ def init_train_state(env: MjxEnv, cfg: PPOSettings, seed: int) -> TrainState:
     return TrainState(
         params=params,
         opt_state=make_optimizer(cfg).init(ravel_pytree(params)[0] if cfg.flat_params else params),
-        normalizer=Normalizer.create(env.observation_size, cfg.obs_clip if cfg.obs_clip > 0 else math.inf),
+        normalizer=Normalizer.create(env.observation_size, observation_clip(cfg.obs_clip)),
         key=key,
         env_steps=jnp.zeros((), jnp.int64 if jax.config.jax_enable_x64 else jnp.int32),
         update=jnp.zeros((), jnp.int32),
