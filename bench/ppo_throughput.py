@@ -468,6 +468,9 @@ def plot(results: dict[str, Any], out: Path) -> list[str]:
             seeds = len(run.get("seeds") or [])
             ax.plot([r["env_steps"] / 1e6 for r in h], [r["eval/episode_return"] for r in h], "^--", color=f"C{2 + i}",
                     label=f"ours, {name} (eval" + (f", mean of {seeds} seeds)" if seeds else ")"))
+            for rows in run.get("runs", {}).values():  # each seed faintly: a mean hides a seed that collapses
+                ax.plot([r["env_steps"] / 1e6 for r in rows], [r["eval/episode_return"] for r in rows], "-",
+                        color=f"C{2 + i}", alpha=0.3, linewidth=0.8)
         ax.set_xlabel("env steps (M)")
         ax.set_ylabel("ant eval return (1000-step episode)")
         ax.set_title(f"ant, 2048 envs, 256-256 — {results['device']}")

@@ -5,8 +5,8 @@
 # segments with advantages recomputed in every minibatch, Brax's policy advantage (vtrace), the
 # tanh-normal policy, lecun_uniform weights and Adam ε 1e-8. tests/train/test_ppo_brax_loss.py
 # shows this loss and gradient equal Brax's own. 2048 envs × 80 steps per update = Brax's batch
-# 1024 × 32 minibatches × unroll 5. On an H100, 4 seeds returned 4,722 on average at 50M steps;
-# Brax returned 5,110 (docs/bench_ppo.md, session 12).
+# 1024 × 32 minibatches × unroll 5. On an H100, at 50M steps, 8 seeds: median 4,929, mean 4,171
+# (one collapsed late to 345); Brax 5,066 over 3 runs (docs/bench_ppo.md, sessions 12 and 13).
 defaults:
   - override /task: ant
 

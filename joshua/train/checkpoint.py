@@ -1,6 +1,9 @@
 """Checkpoints: `state.msgpack` (params, optimiser state, normaliser, RNG key, step counters;
 flax.serialization) + `metadata.json` (task, observation/action spec, normaliser stats, network,
 step, full config), one folder per save under `<run>/checkpoints/`, and a `latest` pointer.
+With evaluation on, `<run>/checkpoints/best/` holds the state whose deterministic evaluation
+returned most so far (its `metadata.json` has the `eval` metrics): a late collapse of the policy
+does not lose the best one. `latest` (what `resume=` continues) never points at it.
 
 A folder is written under a temporary name and renamed into place, and `latest` is replaced
 atomically, so a run killed mid-save still resumes from the previous complete checkpoint.
@@ -22,15 +25,17 @@ STATE_FILE = "state.msgpack"
 METADATA_FILE = "metadata.json"
 LATEST_FILE = "latest"
 CHECKPOINTS_DIR = "checkpoints"
+BEST_DIR = "best"
 
 
-def save_checkpoint(run_dir: str | Path, state: Any, metadata: dict[str, Any]) -> Path:
-    """Write `<run_dir>/checkpoints/step_<env steps>/` and point `latest` at it."""
+def save_checkpoint(run_dir: str | Path, state: Any, metadata: dict[str, Any], name: str | None = None) -> Path:
+    """Write `<run_dir>/checkpoints/step_<env steps>/` and point `latest` at it; with `name` (`best`),
+    write `<run_dir>/checkpoints/<name>/` instead and leave `latest` alone."""
     root = Path(run_dir) / CHECKPOINTS_DIR
     root.mkdir(parents=True, exist_ok=True)
     host = jax.device_get(state)
     step = int(host.env_steps)
-    final = root / f"step_{step:012d}"
+    final = root / (name or f"step_{step:012d}")
     tmp = root / f".tmp_{final.name}_{os.getpid()}"
     shutil.rmtree(tmp, ignore_errors=True)
     tmp.mkdir()
@@ -43,6 +48,8 @@ def save_checkpoint(run_dir: str | Path, state: Any, metadata: dict[str, Any]) -
     if final.exists():
         shutil.rmtree(final)
     os.replace(tmp, final)
+    if name:
+        return final
     pointer = root / f".{LATEST_FILE}.tmp"
     pointer.write_text(final.name)
     os.replace(pointer, root / LATEST_FILE)
@@ -68,6 +75,15 @@ def find_checkpoint(path: str | Path) -> Path:
         if steps:
             return steps[-1]
     raise FileNotFoundError(f"no checkpoint under {path} (expected {CHECKPOINTS_DIR}/{LATEST_FILE} or {STATE_FILE})")
+
+
+def best_eval_return(run_dir: str | Path) -> float:
+    """The eval return of `<run_dir>/checkpoints/best/`, or −inf where there is none yet (so a run
+    that continues in the same folder keeps a better earlier state)."""
+    meta = Path(run_dir) / CHECKPOINTS_DIR / BEST_DIR / METADATA_FILE
+    if not meta.exists():
+        return float("-inf")
+    return float(json.loads(meta.read_text()).get("eval", {}).get("eval/episode_return", float("-inf")))
 
 
 def load_metadata(path: str | Path) -> dict[str, Any]:

@@ -45,6 +45,7 @@ class TrainResult:
     history: list[dict[str, float]] = field(default_factory=list)
     videos: list[str] = field(default_factory=list)
     sps: float = 0.0
+    best_checkpoint: str | None = None   # checkpoints/best (the highest eval return), with evaluation on
 
 
 def run_training(config: joshua_pb2.SystemConfig) -> TrainResult:
@@ -207,6 +208,9 @@ def train_mjx(config: joshua_pb2.SystemConfig, tracker) -> TrainResult:
     videos: list[str] = []
     last_ckpt: Path | None = None
     objective = float("nan")
+    # checkpoints/best: the state of the highest eval return so far (a late collapse keeps it)
+    best_return = ckpt.best_eval_return(run_dir)
+    best_ckpt = run_dir / ckpt.CHECKPOINTS_DIR / ckpt.BEST_DIR if math.isfinite(best_return) else None
 
     def make_video(tag: str) -> None:
         from joshua.train.video import render_mp4
@@ -253,6 +257,10 @@ def train_mjx(config: joshua_pb2.SystemConfig, tracker) -> TrainResult:
                 m.setdefault("learning_rate", cfg.learning_rate * ((1 - done_updates / total) if cfg.anneal_lr else 1.0))
                 history.append(m)
                 tracker.log_metrics(m, step=steps)
+                if primary and eval_fn is not None and m["eval/episode_return"] > best_return:  # NaN never is
+                    best_return = m["eval/episode_return"]
+                    evals = {k: v for k, v in m.items() if k.startswith("eval/")}
+                    best_ckpt = ckpt.save_checkpoint(run_dir, state, {**metadata, "eval": evals}, name=ckpt.BEST_DIR)
                 status = (f"{steps:,} steps  {m['sps']:,.0f} sps  return {m['episode_return']:.2f}  "
                           f"len {m['episode_length']:.0f}")
                 if "success" in m:
@@ -275,6 +283,9 @@ def train_mjx(config: joshua_pb2.SystemConfig, tracker) -> TrainResult:
                 break
         if last_ckpt is not None:
             tracker.log_artifact(str(last_ckpt), "checkpoints")
+        if best_ckpt is not None and primary:
+            tracker.log_artifact(str(best_ckpt), "checkpoints")
+            log.info("best eval return %.2f: %s", best_return, best_ckpt)
     if live is not None:
         live.close()
     elapsed = time.perf_counter() - t_start
@@ -290,7 +301,8 @@ def train_mjx(config: joshua_pb2.SystemConfig, tracker) -> TrainResult:
     tracker.log_metrics({"final/objective": objective, "final/sps": sps, "final/env_steps": float(end_steps),
                          "final/wall_s": elapsed}, step=end_steps)
     return TrainResult(objective=objective, env_steps=end_steps, run_dir=str(run_dir),
-                       checkpoint=str(last_ckpt) if last_ckpt else None, history=history, videos=videos, sps=sps)
+                       checkpoint=str(last_ckpt) if last_ckpt else None, history=history, videos=videos, sps=sps,
+                       best_checkpoint=str(best_ckpt) if best_ckpt else None)
 
 
 def _video_camera(env) -> str | None:

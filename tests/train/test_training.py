@@ -31,7 +31,7 @@ TINY = ["task=reach", "backend.num_envs=64", "backend.num_steps=16", "backend.nu
 def first_run(tmp_path_factory):
     out = tmp_path_factory.mktemp("reach_run")
     config = compose_system_config("train", TINY + [f"backend.total_timesteps={64 * 16 * 30}",
-                                                     f"ai.training.output_dir={out}"])
+                                                     f"ai.training.output_dir={out}", "backend.eval_envs=8"])
     return run_training(config), out
 
 
@@ -69,6 +69,24 @@ def test_checkpoint_loads_into_identical_actions(first_run):
         expected = np.clip(np.asarray(meta["action_center"]) + np.asarray(meta["action_scale"])
                            * np.clip(np.asarray(mean), -1, 1), meta["ctrl_lower"], meta["ctrl_upper"])
         np.testing.assert_allclose(model.forward(obs)["actions"], expected, atol=1e-5)
+
+
+def test_best_checkpoint_holds_the_highest_evaluation(first_run):
+    """checkpoints/best: the state of the update whose deterministic evaluation returned most, kept
+    beside `latest` (which resume follows) and deployable as a PPO_POLICY."""
+    result, out = first_run
+    evals = [(h["eval/episode_return"], h["env_steps"]) for h in result.history]
+    best_return, best_steps = max(evals)
+    best = out / "checkpoints" / "best"
+    assert result.best_checkpoint == str(best)
+    meta = json.loads((best / "metadata.json").read_text())
+    assert meta["env_steps"] == best_steps and meta["eval"]["eval/episode_return"] == pytest.approx(best_return)
+    assert ckpt.best_eval_return(out) == pytest.approx(best_return)
+    assert ckpt.find_checkpoint(out).name == f"step_{result.env_steps:012d}"  # latest is not the best
+    state = ckpt.load_state(best)
+    assert int(state["env_steps"]) == best_steps
+    model = build_model(joshua_pb2.ModelConfig(type=joshua_pb2.PPO_POLICY, checkpoint=str(best), action_dim=7))
+    assert model.checkpoint_dir == best
 
 
 def test_reach_policy_drives_the_sim_robot_over_ros(first_run, tmp_path):
