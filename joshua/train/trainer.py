@@ -261,6 +261,7 @@ def train_mjx(config: joshua_pb2.SystemConfig, tracker) -> TrainResult:
                     best_return = m["eval/episode_return"]
                     evals = {k: v for k, v in m.items() if k.startswith("eval/")}
                     best_ckpt = ckpt.save_checkpoint(run_dir, state, {**metadata, "eval": evals}, name=ckpt.BEST_DIR)
+                    t_log = time.perf_counter()  # nor is saving it
                 status = (f"{steps:,} steps  {m['sps']:,.0f} sps  return {m['episode_return']:.2f}  "
                           f"len {m['episode_length']:.0f}")
                 if "success" in m:
