@@ -183,7 +183,7 @@ class PPOPolicyModel(ModelBase):
         if not self.config.checkpoint:
             raise ValueError("ai.model.checkpoint is required for PPO_POLICY (a train.py run dir or checkpoint dir)")
         from joshua.train import checkpoint as ckpt
-        from joshua.train.ppo.networks import observation_clip
+        from joshua.train.ppo.networks import CLEANRL_OBS_CLIP, observation_clip
 
         path = ckpt.find_checkpoint(Path(self.config.checkpoint))
         self.checkpoint_dir = path
@@ -193,7 +193,7 @@ class PPOPolicyModel(ModelBase):
         norm = state["normalizer"]
         self.obs_mean = np.asarray(norm["mean"], dtype=np.float64)
         self.obs_std = np.sqrt(np.asarray(norm["var"], dtype=np.float64) + 1e-8)
-        self.obs_clip = observation_clip(float(self.metadata.get("ppo", {}).get("obs_clip", 10.0)))  # as trained
+        self.obs_clip = observation_clip(float(self.metadata.get("ppo", {}).get("obs_clip", CLEANRL_OBS_CLIP)))  # as trained
         self.builder = ObservationBuilder(self.metadata)
         self.center = np.asarray(self.metadata["action_center"])
         self.scale = np.asarray(self.metadata["action_scale"])

@@ -125,9 +125,14 @@ def gaussian_entropy(log_std: jax.Array) -> jax.Array:
     return jnp.sum(log_std + 0.5 * LOG_2PI_E, axis=-1)
 
 
+# CleanRL's ± clip of normalised observations: the setting's default, and that of checkpoints older than it
+CLEANRL_OBS_CLIP = 10.0
+
+
 def observation_clip(obs_clip: float) -> float:
-    """The bound that the `backend.obs_clip` setting means: itself, or inf (no clipping) when < 0.
-    Training and the deployed policy both read the setting through this."""
+    """The bound that the `backend.obs_clip` setting means: itself, or inf (no clipping) when ≤ 0
+    (the config turns an unset 0 into the default before this). Training and the deployed policy
+    both read the setting through this."""
     return obs_clip if obs_clip > 0 else math.inf
 
 
@@ -140,10 +145,10 @@ class Normalizer:
     mean: jax.Array
     var: jax.Array
     count: jax.Array
-    clip: float = struct.field(pytree_node=False, default=10.0)
+    clip: float = struct.field(pytree_node=False, default=CLEANRL_OBS_CLIP)
 
     @classmethod
-    def create(cls, size: int, clip: float = 10.0) -> Normalizer:
+    def create(cls, size: int, clip: float = CLEANRL_OBS_CLIP) -> Normalizer:
         # a strongly typed count: a weak one turns strong after the first update, and the jitted
         # update would compile a second time for the changed input type
         return cls(jnp.zeros(size), jnp.ones(size), jnp.asarray(1e-4, jnp.float32), clip)

@@ -25,7 +25,14 @@ from jax.sharding import PartitionSpec as P
 from joshua.envs.core import EnvState, MjxEnv
 from joshua.train.ppo.gae import ADVANTAGE_FORMS, compute_gae
 from joshua.train.ppo.loss import KL_STAT, STATS, normalize_advantages, ppo_loss, segment_ppo_loss
-from joshua.train.ppo.networks import DISTRIBUTIONS, INITS, ActorCritic, Normalizer, observation_clip
+from joshua.train.ppo.networks import (
+    CLEANRL_OBS_CLIP,
+    DISTRIBUTIONS,
+    INITS,
+    ActorCritic,
+    Normalizer,
+    observation_clip,
+)
 from joshua.train.ppo.rollout import collect, episode_metrics
 from joshua.train.ppo.schedule import (
     SCHEDULES,
@@ -78,7 +85,7 @@ class PPOSettings:
     network_init: str = "orthogonal"      # or "lecun_uniform" (Brax's initial weights)
     recompute_advantages: bool = False    # GAE again with the current value function before every epoch
     advantage_form: str = "gae"           # or "vtrace" (Brax's policy advantage, joshua/train/ppo/gae.py)
-    obs_clip: float = 10.0                # ± clip of normalised observations (CleanRL); < 0: none (Brax)
+    obs_clip: float = CLEANRL_OBS_CLIP    # ± clip of normalised observations; ≤ 0: none (Brax)
 
 
     def __post_init__(self) -> None:
