@@ -62,6 +62,11 @@ SHARED = {
 }
 
 
+# Our ant setting (conf/experiment/ant_brax_klguard.yaml): Brax's scheme and hyperparameters, and a KL
+# guard on the rate; at 50M over 9 runs it returns as Brax does (docs/bench_ppo.md, session 14).
+OURS_ANT = "experiment=ant_brax_klguard"
+
+
 def shim_jax() -> None:
     if not hasattr(jax, "device_put_replicated"):
         def device_put_replicated(x: Any, devices: list) -> Any:
@@ -529,8 +534,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--task-log-interval", type=int, default=20)
     parser.add_argument("--equivalence-only", action="store_true",
                         help="only compare our ant with Brax's step for step (cheap; CPU is fine)")
-    parser.add_argument("--ours-extra", default="",
-                        help="comma list of overrides for our ant run, e.g. backend.segment_length=5")
+    parser.add_argument("--ours-extra", default=OURS_ANT,
+                        help="comma list of overrides for our ant run (default: %(default)s, Brax's scheme with "
+                             "a KL guard; '' gives the CleanRL scheme with the shared hyperparameters)")
     parser.add_argument("--variants", default="",
                         help="extra ant runs of ours before the main one: NAME=OV,OV;NAME=OV (overrides as "
                              "--ours-extra), each for --variant-steps steps")

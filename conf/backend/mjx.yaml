@@ -11,6 +11,10 @@ backend:
   num_steps: 80                 # unroll per env per update (batch = num_envs × num_steps)
   learning_rate: 3.0e-4
   anneal_lr: false
+  lr_schedule: constant         # or adaptive: rsl_rl's KL-adaptive rate per minibatch (joshua/train/ppo/schedule.py)
+  desired_kl: 0.01              # adaptive: the rate falls ÷1.5 above 2× this KL, rises ×1.5 below ½×
+  min_learning_rate: 1.0e-5     # adaptive: the rate's clamp
+  max_learning_rate: 1.0e-2
   gamma: 0.99
   gae_lambda: 0.95
   update_epochs: 4
