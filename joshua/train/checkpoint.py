@@ -77,13 +77,17 @@ def find_checkpoint(path: str | Path) -> Path:
     raise FileNotFoundError(f"no checkpoint under {path} (expected {CHECKPOINTS_DIR}/{LATEST_FILE} or {STATE_FILE})")
 
 
+def best_checkpoint_dir(run_dir: str | Path) -> Path:
+    return Path(run_dir) / CHECKPOINTS_DIR / BEST_DIR
+
+
 def best_eval_return(run_dir: str | Path) -> float:
     """The eval return of `<run_dir>/checkpoints/best/`, or −inf where there is none yet (so a run
     that continues in the same folder keeps a better earlier state)."""
-    meta = Path(run_dir) / CHECKPOINTS_DIR / BEST_DIR / METADATA_FILE
-    if not meta.exists():
+    best = best_checkpoint_dir(run_dir)
+    if not (best / STATE_FILE).exists():
         return float("-inf")
-    return float(json.loads(meta.read_text()).get("eval", {}).get("eval/episode_return", float("-inf")))
+    return float(load_metadata(best).get("eval", {}).get("eval/episode_return", float("-inf")))
 
 
 def load_metadata(path: str | Path) -> dict[str, Any]:

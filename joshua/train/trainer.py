@@ -210,7 +210,7 @@ def train_mjx(config: joshua_pb2.SystemConfig, tracker) -> TrainResult:
     objective = float("nan")
     # checkpoints/best: the state of the highest eval return so far (a late collapse keeps it)
     best_return = ckpt.best_eval_return(run_dir)
-    best_ckpt = run_dir / ckpt.CHECKPOINTS_DIR / ckpt.BEST_DIR if math.isfinite(best_return) else None
+    best_ckpt = ckpt.best_checkpoint_dir(run_dir) if math.isfinite(best_return) else None
 
     def make_video(tag: str) -> None:
         from joshua.train.video import render_mp4
