@@ -3,6 +3,10 @@
 from __future__ import annotations
 
 import json
+import os
+import subprocess
+import sys
+import time
 from pathlib import Path
 
 import jax
@@ -19,6 +23,7 @@ from joshua.train.ppo.networks import ActorCritic, Normalizer
 from joshua.train.trainer import run_training
 
 pytestmark = pytest.mark.slow
+REPO_ROOT = Path(__file__).resolve().parents[2]
 
 # 64 envs × 16 steps per update; 16-step episodes, so every update ends one episode per env.
 TINY = ["task=reach", "backend.num_envs=64", "backend.num_steps=16", "backend.num_minibatches=4",
@@ -92,17 +97,12 @@ def test_best_checkpoint_holds_the_highest_evaluation(first_run):
 def test_reach_policy_drives_the_sim_robot_over_ros(first_run, tmp_path):
     """infer.py model=ppo_policy: the sim robot publishes its (moving) goal marker, the node feeds it
     to the policy as Observation.extras["target_position"] and publishes the policy's commands."""
-    import os
-    import subprocess
-    import sys
-
     pytest.importorskip("rclpy")
     _, out = first_run
-    repo = Path(__file__).resolve().parents[2]
     proc = subprocess.run(
         [sys.executable, "infer.py", "model=ppo_policy", f"ai.model.checkpoint={out}", "run.duration_s=4",
          "robot.sim.target_period_s=1", "robot.cameras=[]", f"hydra.run.dir={tmp_path}"],
-        cwd=repo, env=dict(os.environ, PYTHONUNBUFFERED="1"), capture_output=True, text=True, timeout=180,
+        cwd=REPO_ROOT, env=dict(os.environ, PYTHONUNBUFFERED="1"), capture_output=True, text=True, timeout=180,
     )
     assert proc.returncode == 0, proc.stdout + proc.stderr
     summary = json.loads((tmp_path / "summary.json").read_text())
@@ -142,3 +142,35 @@ def test_resume_continues_step_count_and_curve(first_run, tmp_path):
     assert counts and int(np.asarray(counts[0])) == 34 * 4 * 4
     # viewer=video headless → an mp4 of the final policy
     assert resumed.videos and Path(resumed.videos[0]).stat().st_size > 1000
+
+
+def test_a_killed_run_resumes_from_its_last_checkpoint(tmp_path):
+    """`train.py` killed with SIGKILL (no handler runs) between saves, and once more as if mid-save
+    (a half-written `.tmp_*` folder left behind): `resume=` continues from the last complete checkpoint."""
+    run_dir, per_update = tmp_path / "killed", 64 * 16
+    with open(tmp_path / "train.log", "w") as log_file:   # a file, not a pipe nobody reads
+        process = subprocess.Popen(
+            [sys.executable, str(REPO_ROOT / "train.py"), *TINY, "ai.training.save_interval=2",
+             f"backend.total_timesteps={per_update * 100_000}", f"ai.training.output_dir={run_dir}"],
+            cwd=tmp_path, stdout=log_file, stderr=subprocess.STDOUT)
+    latest = run_dir / "checkpoints" / "latest"
+    deadline = time.monotonic() + 300
+    while not (latest.exists() and latest.read_text() >= f"step_{per_update * 4:012d}"):
+        assert process.poll() is None and time.monotonic() < deadline, (tmp_path / "train.log").read_text()[-3000:]
+        time.sleep(0.2)
+    process.kill()
+    process.wait(timeout=60)
+    saved = ckpt.find_checkpoint(run_dir)
+    saved_steps = int(json.loads((saved / "metadata.json").read_text())["env_steps"])
+    assert saved_steps % (2 * per_update) == 0 and saved_steps >= 4 * per_update
+    half_written = run_dir / "checkpoints" / f".tmp_step_{saved_steps + 2 * per_update:012d}_1"
+    half_written.mkdir(exist_ok=True)
+    (half_written / "state.msgpack").write_bytes(b"\x85")   # a save cut short
+    assert ckpt.find_checkpoint(run_dir) == saved
+
+    resumed = run_training(compose_system_config("train", TINY + [
+        f"backend.total_timesteps={saved_steps + 2 * per_update}", f"ai.training.output_dir={tmp_path / 'resumed'}",
+        f"resume={run_dir}"]))
+    assert [h["env_steps"] for h in resumed.history] == [saved_steps + per_update, saved_steps + 2 * per_update]
+    meta = json.loads((Path(resumed.checkpoint) / "metadata.json").read_text())
+    assert meta["update"] == saved_steps // per_update + 2
