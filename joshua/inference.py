@@ -1,8 +1,9 @@
-"""Inference runtime shared by every driver: action safety, cycle statistics, and the dry run.
+"""Inference runtime shared by every driver: the guarded model call, cycle statistics, the dry run.
 
 The ROS 2 node (`joshua.ros.inference_node`) and the synthetic dry-run loop below use the same
-`ActionGuard` and `CycleStats`, so the rules (clip to joint limits, drop non-finite actions, count
-model errors) and the printed summary are identical whichever way the pipeline is driven.
+`run_cycle` (the model call and the output check, one guarded region), the same motion guard
+(`joshua.ros.guard`: position clip, step limits) and the same `CycleStats`, so the rules and the
+printed summary are identical whichever way the pipeline is driven (docs/safety.md).
 """
 
 from __future__ import annotations
@@ -20,39 +21,11 @@ from joshua.models.base import ModelBase
 from joshua.models.observation import Observation
 from joshua.models.registry import build_model
 from joshua.proto import joshua_pb2
+from joshua.ros.guard import BadOutput, MotionLimiter, validate_output
 
 log = logging.getLogger(__name__)
 
-
-class ActionGuard:
-    """Make a model's action safe to publish: right shape, finite, inside the joint limits."""
-
-    def __init__(self, lower: np.ndarray | None, upper: np.ndarray | None, action_dim: int):
-        self.lower = None if lower is None else np.asarray(lower, dtype=np.float64)
-        self.upper = None if upper is None else np.asarray(upper, dtype=np.float64)
-        self.action_dim = action_dim
-
-    @classmethod
-    def from_config(cls, config: joshua_pb2.SystemConfig) -> ActionGuard:
-        joints = config.robot.joints
-        if len(joints):
-            return cls(
-                np.array([j.lower for j in joints]),
-                np.array([j.upper for j in joints]),
-                config.ai.model.action_dim,
-            )
-        return cls(None, None, config.ai.model.action_dim)
-
-    def check(self, actions: np.ndarray) -> tuple[np.ndarray | None, str]:
-        """(safe actions, "") or (None, reason). Works on one action (D,) or a chunk (T, D)."""
-        actions = np.asarray(actions, dtype=np.float64)
-        if actions.shape[-1:] != (self.action_dim,):
-            return None, f"action shape {actions.shape} does not end in action_dim {self.action_dim}"
-        if not np.all(np.isfinite(actions)):
-            return None, "non-finite action (NaN/inf)"
-        if self.lower is not None:
-            actions = np.clip(actions, self.lower, self.upper)
-        return actions, ""
+EXIT_RUNTIME_FAILURE = 3  # the run failed at run time (crashed inference thread); 2 is a config error
 
 
 @dataclass
@@ -66,11 +39,23 @@ class CycleStats:
     model_errors: int = 0
     latencies: list[float] = field(default_factory=list)
     skip_reasons: dict[str, int] = field(default_factory=dict)
-    # Filled by the ROS 2 node (joshua.ros.inference_node); shown in the summary only when non-zero.
-    missed_ticks: int = 0              # timer ticks lost because a cycle overran the control period
+    # The motion guard (docs/safety.md); always in the summary, so a clean run shows its zeros.
     rejected_messages: int = 0         # malformed input messages dropped before reaching the model
+    stale_inputs: int = 0              # cycles skipped before the model: a required input missing or too old
+    bad_outputs: int = 0               # model outputs refused: wrong type / shape / dtype, NaN (see skip reasons)
+    model_timeouts: int = 0            # model calls past model_deadline_ms (the late result is discarded)
+    step_limited: int = 0              # commands where some joint's step was cut to max_velocity × dt
+    position_clipped: int = 0          # commands where some value was clipped to the joint limits
+    max_step: float = 0.0              # largest per-joint step of any published command (rad or m)
+    # Filled by the ROS 2 node (joshua.ros.inference_node); shown in the summary only when non-zero.
+    stale_after_inference: int = 0     # results discarded: the observation was too old when the model returned
+    chunk_actions_expired: int = 0     # queued chunk actions dropped: their observation passed max_chunk_age_ms
+    rate_capped: int = 0               # triggers / commands held back by the control_rate_hz cap
+    no_reference: int = 0              # commands refused: no measured joint position to limit the first step from
+    missed_ticks: int = 0              # timer ticks lost because a cycle overran the control period
     chunk_actions_discarded: int = 0   # queued chunk actions replaced by a newer chunk / dropped on stale input
     input_latencies: list[float] = field(default_factory=list)  # trigger message stamp → action published
+    fatal: str = ""                    # why the run failed (crashed inference thread); "" = it did not
 
     def skip(self, reason: str) -> None:
         self.skipped += 1
@@ -79,8 +64,8 @@ class CycleStats:
     def percentile_ms(self, q: float) -> float:
         return float(np.percentile(self.latencies, q) * 1e3) if self.latencies else float("nan")
 
-    def summary(self) -> dict[str, float | int]:
-        summary: dict[str, float | int] = {
+    def summary(self) -> dict[str, float | int | str]:
+        summary: dict[str, float | int | str] = {
             "cycles": self.cycles,
             "actions": self.actions_published,
             "skipped": self.skipped,
@@ -89,12 +74,23 @@ class CycleStats:
             "latency_p50_ms": round(self.percentile_ms(50), 4),
             "latency_p99_ms": round(self.percentile_ms(99), 4),
         }
-        for key in ("missed_ticks", "rejected_messages", "chunk_actions_discarded"):
+        for key in (
+            "rejected_messages", "stale_inputs", "bad_outputs", "model_timeouts", "step_limited",
+            "position_clipped",
+        ):
+            summary[key] = getattr(self, key)
+        summary["max_step"] = round(self.max_step, 6)
+        for key in (
+            "stale_after_inference", "chunk_actions_expired", "rate_capped", "no_reference", "missed_ticks",
+            "chunk_actions_discarded",
+        ):
             if getattr(self, key):
                 summary[key] = getattr(self, key)
         if self.input_latencies:
             summary["input_to_publish_p50_ms"] = round(float(np.percentile(self.input_latencies, 50) * 1e3), 4)
             summary["input_to_publish_p99_ms"] = round(float(np.percentile(self.input_latencies, 99) * 1e3), 4)
+        if self.fatal:
+            summary["fatal"] = self.fatal
         return summary
 
     def print_summary(self, title: str = "inference summary") -> None:
@@ -130,24 +126,39 @@ def synthetic_observation(config: joshua_pb2.SystemConfig, rng: np.random.Genera
     )
 
 
+@dataclass
+class CycleOutput:
+    """A model result that passed `validate_output`: (D,) actions and, for chunked models, (T, D)."""
+
+    actions: np.ndarray
+    chunk: np.ndarray | None
+    seconds: float  # how long the model call took
+
+
 def run_cycle(
     model: ModelBase,
-    guard: ActionGuard,
+    action_dim: int,
     observation: Observation,
     stats: CycleStats,
     on_error: Callable[[BaseException], None] | None = None,
-) -> dict | None:
-    """One cycle: forward, guard, count. Returns the safe output dict or None (reason counted).
+) -> CycleOutput | None:
+    """One cycle: forward and output check in one guarded region, counted. None: nothing to send.
 
     A model exception is counted in `stats.model_errors` and passed to `on_error` (default: logged
-    with its traceback), so a node can throttle its logging of a model that fails every cycle.
+    with its traceback), so a node can throttle its logging of a model that fails every cycle. A
+    malformed output (`joshua.ros.guard.validate_output`) is counted in `stats.bad_outputs` with its
+    reason in `skip_reasons`. Only what is not an `Exception` (KeyboardInterrupt, SystemExit) escapes.
     """
     start = time.perf_counter()
     stats.cycles += 1
     try:
         output = model.forward(observation)
-        if not isinstance(output, dict) or "actions" not in output:
-            raise TypeError(f"model output must be a dict with 'actions', got {type(output).__name__}")
+        actions, chunk = validate_output(output, action_dim)
+    except BadOutput as bad:
+        stats.bad_outputs += 1
+        stats.dropped_nonfinite += "non-finite" in bad.reason
+        stats.skip(bad.reason)
+        return None
     except Exception as err:  # a model bug must not stop the robot's node; it is logged and counted
         stats.model_errors += 1
         if on_error is None:
@@ -155,27 +166,17 @@ def run_cycle(
         else:
             on_error(err)
         return None
-    actions, reason = guard.check(output["actions"])
-    if actions is None:
-        stats.dropped_nonfinite += "non-finite" in reason
-        stats.skip(reason)
-        return None
-    safe = dict(output, actions=actions)
-    if "action_chunk" in output:
-        chunk, reason = guard.check(output["action_chunk"])
-        if chunk is None:
-            stats.dropped_nonfinite += "non-finite" in reason
-            stats.skip(reason)
-            return None
-        safe["action_chunk"] = chunk
-    stats.latencies.append(time.perf_counter() - start)
-    return safe
+    seconds = time.perf_counter() - start
+    stats.latencies.append(seconds)
+    return CycleOutput(actions, chunk, seconds)
 
 
 def run_dry(config: joshua_pb2.SystemConfig, model: ModelBase | None = None) -> CycleStats:
-    """Drive the model on synthetic observations at the control rate; print what would be published."""
+    """Drive the model on synthetic observations at the control rate; print what would be published
+    (after the same position and step limits the node applies, from the joints' default positions)."""
     model = model or build_model(config.ai.model)
-    guard = ActionGuard.from_config(config)
+    limiter = MotionLimiter.from_config(config)
+    action_dim = config.ai.model.action_dim
     stats = CycleStats()
     rng = np.random.default_rng(config.ai.model.seed)
     period = 1.0 / config.ai.model.control_rate_hz
@@ -184,16 +185,22 @@ def run_dry(config: joshua_pb2.SystemConfig, model: ModelBase | None = None) -> 
     next_tick = time.monotonic()
     try:
         while time.monotonic() < deadline and not (max_cycles and stats.cycles >= max_cycles):
-            output = run_cycle(model, guard, synthetic_observation(config, rng), stats)
+            observation = synthetic_observation(config, rng)
+            output = run_cycle(model, action_dim, observation, stats)
             if output is not None:
-                if config.ai.model.enable_control:
-                    stats.actions_published += 1
-                log.info(
-                    "%s %s: %s",
-                    "publish" if config.ai.model.enable_control else "would publish (enable_control=false)",
-                    config.ai.model.output_topic,
-                    np.array2string(output["actions"], precision=3),
-                )
+                command = limiter.command(output.actions, time.monotonic(), observation.joint_positions)
+                if command is not None:
+                    stats.step_limited += command.limited
+                    stats.position_clipped += command.clipped
+                    stats.max_step = max(stats.max_step, command.max_step)
+                    if config.ai.model.enable_control:
+                        stats.actions_published += 1
+                    log.info(
+                        "%s %s: %s",
+                        "publish" if config.ai.model.enable_control else "would publish (enable_control=false)",
+                        config.ai.model.output_topic,
+                        np.array2string(command.positions, precision=3),
+                    )
             next_tick += period
             time.sleep(max(0.0, next_tick - time.monotonic()))
     except KeyboardInterrupt:
@@ -216,4 +223,7 @@ def run_inference(config: joshua_pb2.SystemConfig) -> CycleStats:
         path = Path(config.run.output_dir) / "summary.json"
         path.write_text(json.dumps(stats.summary(), indent=2) + "\n")
         log.info("summary: %s", path)
+    if stats.fatal:
+        log.error("inference failed: %s", stats.fatal)
+        raise SystemExit(EXIT_RUNTIME_FAILURE)
     return stats

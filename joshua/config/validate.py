@@ -19,6 +19,9 @@ DEFAULT_OUTPUT_TOPIC = "/action_commands"
 DEFAULT_OUTPUT_MSG_TYPE = "std_msgs/Float64MultiArray"
 DEFAULT_JOINT_STATE_TOPIC = "/joint_states"
 DEFAULT_CONTROL_RATE_HZ = 30.0
+# The motion guard's defaults (docs/safety.md). Unset and 0 differ: 0 turns a check off, explicitly.
+DEFAULT_MAX_INPUT_AGE_MS = 500.0  # 15 periods at 30 Hz: a stalled driver or network stops motion within 0.5 s
+DEFAULT_MODEL_DEADLINE_MS = 1000.0  # a forward call longer than this is a hung model
 
 # Message types the inference node can subscribe to / publish (the ROS node issue implements them).
 INPUT_MSG_TYPES = (
@@ -53,6 +56,12 @@ def apply_defaults(config: SystemConfig) -> SystemConfig:
             model.trigger = ModelConfig.TIMER
         if model.control_rate_hz == 0:
             model.control_rate_hz = DEFAULT_CONTROL_RATE_HZ
+        if not model.HasField("max_input_age_ms"):
+            model.max_input_age_ms = DEFAULT_MAX_INPUT_AGE_MS
+        if not model.HasField("max_chunk_age_ms"):
+            model.max_chunk_age_ms = model.max_input_age_ms
+        if not model.HasField("model_deadline_ms"):
+            model.model_deadline_ms = DEFAULT_MODEL_DEADLINE_MS
         if model.action_dim == 0 and len(robot.joints):
             model.action_dim = len(robot.joints)
     if config.operation_mode == joshua_pb2.DATA_COLLECTION:
@@ -79,6 +88,12 @@ def _validate_robot(robot: joshua_pb2.RobotConfig) -> None:
         _require(bool(joint.name), f"{path}.name is required")
         _require(joint.name not in seen, f"{path}.name {joint.name!r} appears twice; joint names must be unique")
         seen.add(joint.name)
+        for bound in ("lower", "upper"):
+            value = getattr(joint, bound)
+            _require(
+                math.isfinite(value),
+                f"{path}.{bound} = {value}: must be finite; for a joint without limits set unlimited: true",
+            )
         _require(
             joint.lower <= joint.upper,
             f"{path} ({joint.name}): lower {joint.lower} > upper {joint.upper}; lower must be <= upper",
@@ -90,6 +105,42 @@ def _validate_robot(robot: joshua_pb2.RobotConfig) -> None:
         _require(bool(camera.name), f"{path}.name is required")
         _require(bool(camera.topic), f"{path}.topic is required ({camera.name})")
         _finite_non_negative(camera.fps, f"{path}.fps")
+
+
+def _validate_joint_limits(robot: joshua_pb2.RobotConfig) -> None:
+    """With enable_control every joint needs position limits, or says explicitly it has none."""
+    for i, joint in enumerate(robot.joints):
+        path = f"robot.joints[{i}] ({joint.name})"
+        has_lower, has_upper = joint.HasField("lower"), joint.HasField("upper")
+        if joint.unlimited:
+            _require(
+                not has_lower and not has_upper,
+                f"{path}: unlimited: true with lower/upper set; give the limits or unlimited, not both",
+            )
+            continue
+        missing = [name for name, has in (("lower", has_lower), ("upper", has_upper)) if not has]
+        _require(
+            not missing,
+            f"{path}: {' and '.join(missing)} missing; with ai.model.enable_control: true every joint needs "
+            "position limits (lower and upper, rad or m; commands are clipped to them), or "
+            "unlimited: true for a continuous joint",
+        )
+
+
+def _validate_topics(model: ModelConfig, robot: joshua_pb2.RobotConfig) -> None:
+    """The node must never subscribe to what it publishes: it would act on its own commands."""
+    for i, topic in enumerate(model.input_topics):
+        _require(
+            topic.name != model.output_topic,
+            f"ai.model.output_topic {model.output_topic!r} is also ai.model.input_topics[{i}].name: the node "
+            "would feed its own commands back as observations; publish on the robot's command topic "
+            f"(robot.command_topic{', ' + repr(robot.command_topic) if robot.command_topic else ''})",
+        )
+    _require(
+        model.output_topic != robot.joint_state_topic,
+        f"ai.model.output_topic {model.output_topic!r} is robot.joint_state_topic: commands would mix with the "
+        "robot's measured joint states; publish on the robot's command topic (robot.command_topic)",
+    )
 
 
 def _validate_model(model: ModelConfig, robot: joshua_pb2.RobotConfig) -> None:
@@ -107,6 +158,12 @@ def _validate_model(model: ModelConfig, robot: joshua_pb2.RobotConfig) -> None:
     rate = model.control_rate_hz
     _require(math.isfinite(rate) and rate > 0, f"ai.model.control_rate_hz = {rate}: must be > 0 (Hz)")
     _finite_non_negative(model.max_input_age_ms, "ai.model.max_input_age_ms")
+    _finite_non_negative(model.max_chunk_age_ms, "ai.model.max_chunk_age_ms")
+    _finite_non_negative(model.model_deadline_ms, "ai.model.model_deadline_ms")
+    _require(
+        model.image_mismatch in ModelConfig.ImageMismatch.values(),
+        f"ai.model.image_mismatch {model.image_mismatch}: allowed: REJECT, RESIZE",
+    )
     _require(
         model.output_msg_type in OUTPUT_MSG_TYPES,
         f"ai.model.output_msg_type {model.output_msg_type!r} is not supported; allowed: {', '.join(OUTPUT_MSG_TYPES)}",
@@ -120,6 +177,16 @@ def _validate_model(model: ModelConfig, robot: joshua_pb2.RobotConfig) -> None:
             f"{path}.msg_type {topic.msg_type!r} ({topic.name}) is not supported; allowed: {', '.join(INPUT_MSG_TYPES)}",
         )
         names.append(topic.name)
+    _validate_topics(model, robot)
+    if model.enable_control:
+        _validate_joint_limits(robot)
+        if any(j.max_velocity > 0 for j in robot.joints):
+            _require(
+                "sensor_msgs/JointState" in {t.msg_type for t in model.input_topics},
+                "ai.model.input_topics has no sensor_msgs/JointState: with robot.joints[].max_velocity and "
+                "enable_control the first command is limited from the measured joint positions; add "
+                f"input_topics {{ name: {robot.joint_state_topic!r} msg_type: \"sensor_msgs/JointState\" required: true }}",
+            )
     if model.trigger == ModelConfig.ON_MESSAGE:
         _require(bool(model.trigger_topic), "ai.model.trigger_topic is required when trigger is ON_MESSAGE")
         _require(
@@ -196,9 +263,11 @@ def _validate_lerobot_training(training: joshua_pb2.TrainingConfig) -> None:
 
 def validate(config: SystemConfig) -> SystemConfig:
     """Raise ConfigError naming the first field that is missing or out of range."""
+    allowed = [v.name for v in joshua_pb2.OperationMode.DESCRIPTOR.values if v.number != 0]
     if config.operation_mode == joshua_pb2.OPERATION_MODE_UNSPECIFIED:
-        allowed = [v.name for v in joshua_pb2.OperationMode.DESCRIPTOR.values if v.number != 0]
         raise ConfigError(f"operation_mode is required; allowed: {', '.join(allowed)}")
+    if config.operation_mode not in joshua_pb2.OperationMode.values():  # proto3 enums parse any number
+        raise ConfigError(f"operation_mode {config.operation_mode} is unknown; allowed: {', '.join(allowed)}")
     _validate_robot(config.robot)
     _finite_non_negative(config.run.duration_s, "run.duration_s")
     if config.operation_mode == joshua_pb2.AI_INFERENCE:

@@ -35,20 +35,22 @@ PPO_POLICY: ModelType
 ACT: ModelType
 
 class JointConfig(_message.Message):
-    __slots__ = ("name", "lower", "upper", "max_velocity", "max_effort", "default_position")
+    __slots__ = ("name", "lower", "upper", "max_velocity", "max_effort", "default_position", "unlimited")
     NAME_FIELD_NUMBER: _ClassVar[int]
     LOWER_FIELD_NUMBER: _ClassVar[int]
     UPPER_FIELD_NUMBER: _ClassVar[int]
     MAX_VELOCITY_FIELD_NUMBER: _ClassVar[int]
     MAX_EFFORT_FIELD_NUMBER: _ClassVar[int]
     DEFAULT_POSITION_FIELD_NUMBER: _ClassVar[int]
+    UNLIMITED_FIELD_NUMBER: _ClassVar[int]
     name: str
     lower: float
     upper: float
     max_velocity: float
     max_effort: float
     default_position: float
-    def __init__(self, name: _Optional[str] = ..., lower: _Optional[float] = ..., upper: _Optional[float] = ..., max_velocity: _Optional[float] = ..., max_effort: _Optional[float] = ..., default_position: _Optional[float] = ...) -> None: ...
+    unlimited: bool
+    def __init__(self, name: _Optional[str] = ..., lower: _Optional[float] = ..., upper: _Optional[float] = ..., max_velocity: _Optional[float] = ..., max_effort: _Optional[float] = ..., default_position: _Optional[float] = ..., unlimited: _Optional[bool] = ...) -> None: ...
 
 class CameraConfig(_message.Message):
     __slots__ = ("name", "topic", "width", "height", "encoding", "fps")
@@ -180,7 +182,7 @@ class PPOPolicyParams(_message.Message):
     def __init__(self, deterministic: _Optional[bool] = ...) -> None: ...
 
 class ModelConfig(_message.Message):
-    __slots__ = ("type", "target", "checkpoint", "input_topics", "output_topic", "output_msg_type", "output_qos", "device", "action_dim", "seed", "trigger", "trigger_topic", "control_rate_hz", "max_input_age_ms", "enable_control", "random_noise", "smolvla", "ppo_policy", "custom_params")
+    __slots__ = ("type", "target", "checkpoint", "input_topics", "output_topic", "output_msg_type", "output_qos", "device", "action_dim", "seed", "trigger", "trigger_topic", "control_rate_hz", "max_input_age_ms", "enable_control", "max_chunk_age_ms", "model_deadline_ms", "image_mismatch", "random_noise", "smolvla", "ppo_policy", "custom_params")
     class Trigger(int, metaclass=_enum_type_wrapper.EnumTypeWrapper):
         __slots__ = ()
         TRIGGER_DEFAULT: _ClassVar[ModelConfig.Trigger]
@@ -189,6 +191,14 @@ class ModelConfig(_message.Message):
     TRIGGER_DEFAULT: ModelConfig.Trigger
     TIMER: ModelConfig.Trigger
     ON_MESSAGE: ModelConfig.Trigger
+    class ImageMismatch(int, metaclass=_enum_type_wrapper.EnumTypeWrapper):
+        __slots__ = ()
+        IMAGE_MISMATCH_DEFAULT: _ClassVar[ModelConfig.ImageMismatch]
+        REJECT: _ClassVar[ModelConfig.ImageMismatch]
+        RESIZE: _ClassVar[ModelConfig.ImageMismatch]
+    IMAGE_MISMATCH_DEFAULT: ModelConfig.ImageMismatch
+    REJECT: ModelConfig.ImageMismatch
+    RESIZE: ModelConfig.ImageMismatch
     TYPE_FIELD_NUMBER: _ClassVar[int]
     TARGET_FIELD_NUMBER: _ClassVar[int]
     CHECKPOINT_FIELD_NUMBER: _ClassVar[int]
@@ -204,6 +214,9 @@ class ModelConfig(_message.Message):
     CONTROL_RATE_HZ_FIELD_NUMBER: _ClassVar[int]
     MAX_INPUT_AGE_MS_FIELD_NUMBER: _ClassVar[int]
     ENABLE_CONTROL_FIELD_NUMBER: _ClassVar[int]
+    MAX_CHUNK_AGE_MS_FIELD_NUMBER: _ClassVar[int]
+    MODEL_DEADLINE_MS_FIELD_NUMBER: _ClassVar[int]
+    IMAGE_MISMATCH_FIELD_NUMBER: _ClassVar[int]
     RANDOM_NOISE_FIELD_NUMBER: _ClassVar[int]
     SMOLVLA_FIELD_NUMBER: _ClassVar[int]
     PPO_POLICY_FIELD_NUMBER: _ClassVar[int]
@@ -223,11 +236,14 @@ class ModelConfig(_message.Message):
     control_rate_hz: float
     max_input_age_ms: float
     enable_control: bool
+    max_chunk_age_ms: float
+    model_deadline_ms: float
+    image_mismatch: ModelConfig.ImageMismatch
     random_noise: RandomNoiseParams
     smolvla: SmolVLAParams
     ppo_policy: PPOPolicyParams
     custom_params: _struct_pb2.Struct
-    def __init__(self, type: _Optional[_Union[ModelType, str]] = ..., target: _Optional[str] = ..., checkpoint: _Optional[str] = ..., input_topics: _Optional[_Iterable[_Union[TopicConfig, _Mapping]]] = ..., output_topic: _Optional[str] = ..., output_msg_type: _Optional[str] = ..., output_qos: _Optional[_Union[QosConfig, _Mapping]] = ..., device: _Optional[str] = ..., action_dim: _Optional[int] = ..., seed: _Optional[int] = ..., trigger: _Optional[_Union[ModelConfig.Trigger, str]] = ..., trigger_topic: _Optional[str] = ..., control_rate_hz: _Optional[float] = ..., max_input_age_ms: _Optional[float] = ..., enable_control: _Optional[bool] = ..., random_noise: _Optional[_Union[RandomNoiseParams, _Mapping]] = ..., smolvla: _Optional[_Union[SmolVLAParams, _Mapping]] = ..., ppo_policy: _Optional[_Union[PPOPolicyParams, _Mapping]] = ..., custom_params: _Optional[_Union[_struct_pb2.Struct, _Mapping]] = ...) -> None: ...
+    def __init__(self, type: _Optional[_Union[ModelType, str]] = ..., target: _Optional[str] = ..., checkpoint: _Optional[str] = ..., input_topics: _Optional[_Iterable[_Union[TopicConfig, _Mapping]]] = ..., output_topic: _Optional[str] = ..., output_msg_type: _Optional[str] = ..., output_qos: _Optional[_Union[QosConfig, _Mapping]] = ..., device: _Optional[str] = ..., action_dim: _Optional[int] = ..., seed: _Optional[int] = ..., trigger: _Optional[_Union[ModelConfig.Trigger, str]] = ..., trigger_topic: _Optional[str] = ..., control_rate_hz: _Optional[float] = ..., max_input_age_ms: _Optional[float] = ..., enable_control: _Optional[bool] = ..., max_chunk_age_ms: _Optional[float] = ..., model_deadline_ms: _Optional[float] = ..., image_mismatch: _Optional[_Union[ModelConfig.ImageMismatch, str]] = ..., random_noise: _Optional[_Union[RandomNoiseParams, _Mapping]] = ..., smolvla: _Optional[_Union[SmolVLAParams, _Mapping]] = ..., ppo_policy: _Optional[_Union[PPOPolicyParams, _Mapping]] = ..., custom_params: _Optional[_Union[_struct_pb2.Struct, _Mapping]] = ...) -> None: ...
 
 class TermConfig(_message.Message):
     __slots__ = ("name", "weight", "params")

@@ -51,7 +51,8 @@ from typing import Any
 
 import numpy as np
 
-from joshua.inference import ActionGuard, CycleStats, run_cycle
+from joshua.config.validate import DEFAULT_MAX_INPUT_AGE_MS, DEFAULT_MODEL_DEADLINE_MS
+from joshua.inference import CycleStats, run_cycle
 from joshua.models.base import ModelBase
 from joshua.models.observation import Observation
 from joshua.models.registry import build_model, model_type_name
@@ -60,6 +61,7 @@ from joshua.ros import io as rosio
 from joshua.ros import qos as rosqos
 from joshua.ros import transport
 from joshua.ros.executors import make_executor, spin_until
+from joshua.ros.guard import MotionLimiter, RateCap
 from joshua.ros.sim_process import SimProcess
 from joshua.ros.sync import LatestCache, check_fresh, stale_ages_ms
 
@@ -73,6 +75,7 @@ DIAGNOSTICS_TOPIC = "/diagnostics"
 DEFAULT_NODE_NAME = "joshua_inference"
 LATENCY_WINDOW = 100_000  # cycles kept for the summary's percentiles
 DIAGNOSTICS_WINDOW = 1_000  # cycles the 1 Hz diagnostics percentiles cover
+WATCHDOG_PERIOD_S = 0.05  # how often the hung-model watchdog looks at the call in flight
 
 try:  # the node class needs rclpy; the module stays importable (docs, type checks) without it
     from rclpy.node import Node as _Node
@@ -142,6 +145,21 @@ def resolve_inputs(config: joshua_pb2.SystemConfig) -> list[InputSpec]:
     return specs
 
 
+def _ms(model: joshua_pb2.ModelConfig, field: str, default_ms: float) -> float:
+    """A ModelConfig millisecond setting in seconds; `default_ms` when unset (0 stays 0: off)."""
+    return (getattr(model, field) if model.HasField(field) else default_ms) / 1000.0
+
+
+def _resize(image: np.ndarray, width: int, height: int) -> np.ndarray:
+    """ai.model.image_mismatch RESIZE: bilinear resize of an 8-bit image to the camera's size."""
+    from PIL import Image as PILImage
+
+    if image.dtype != np.uint8:
+        raise rosio.MessageError(f"cannot resize a {image.dtype} image (RESIZE handles 8-bit images)")
+    resized = PILImage.fromarray(image).resize((width, height), PILImage.BILINEAR)
+    return np.asarray(resized)
+
+
 def joint_names_of(config: joshua_pb2.SystemConfig) -> list[str]:
     names = [j.name for j in config.robot.joints]
     return names or [f"joint_{i}" for i in range(config.ai.model.action_dim)]
@@ -178,15 +196,21 @@ class InferenceNode(_Node):
         self.stats.latencies = collections.deque(maxlen=LATENCY_WINDOW)  # type: ignore[assignment]
         self.stats.input_latencies = collections.deque(maxlen=LATENCY_WINDOW)  # type: ignore[assignment]
         self.joint_names = joint_names_of(config)
-        self.guard = ActionGuard.from_config(config)
+        self.action_dim = mc.action_dim or len(self.joint_names)
+        self.limiter = MotionLimiter.from_config(config)
         self._owns_model = model is None
         self.model = model if model is not None else build_model(mc)
         if len(config.robot.joints):
-            self.model.set_joint_limits(self.guard.lower, self.guard.upper)
+            self.model.set_joint_limits(self.limiter.lower, self.limiter.upper)
         self.specs = resolve_inputs(config)
         self.required = [s.topic for s in self.specs if s.required]
-        self.max_age_s = mc.max_input_age_ms / 1000.0
+        self.joint_topic = next((s.topic for s in self.specs if s.kind == "joints"), None)
+        # finalize() fills these; the fallbacks keep a hand-built config on the safe defaults too
+        self.max_age_s = _ms(mc, "max_input_age_ms", DEFAULT_MAX_INPUT_AGE_MS)
+        self.chunk_age_s = _ms(mc, "max_chunk_age_ms", self.max_age_s * 1e3)
+        self.deadline_s = _ms(mc, "model_deadline_ms", DEFAULT_MODEL_DEADLINE_MS)
         self.period_s = 1.0 / (mc.control_rate_hz or 30.0)
+        self.rate_cap = RateCap(1.0 / self.period_s)
         self.on_message = mc.trigger == ModelConfig.ON_MESSAGE
         self.trigger_topic = mc.trigger_topic
         self.output_type = mc.output_msg_type or FLOAT_ARRAY
@@ -196,6 +220,9 @@ class InferenceNode(_Node):
         self.cache = LatestCache(clock=self.now)
         self._throttle = Throttle(log_period_s)
         self._queue: collections.deque[np.ndarray] = collections.deque()
+        self._chunk_time = 0.0  # node-clock time of the observation the queued chunk came from
+        self._call_started: float | None = None  # monotonic start of the model call in flight
+        self._call_hung = False  # the call in flight passed the deadline (counted once)
         self._queue_lock = threading.Lock()
         self._stop = threading.Event()
         self.done = threading.Event()  # set when max_cycles is reached or the node stops
@@ -247,6 +274,38 @@ class InferenceNode(_Node):
 
         self._diag_pub = self.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC, 10)
         self._diag_timer = self.create_timer(1.0, self.publish_diagnostics, callback_group=self._diag_group)
+        self._watchdog_timer = None
+        if self.deadline_s:
+            self._watchdog_timer = self.create_timer(
+                WATCHDOG_PERIOD_S, self._watchdog, callback_group=self._diag_group
+            )
+        self._warn_opt_outs()
+
+    def _warn_opt_outs(self) -> None:
+        """Say at start which of the guard's checks this config turned off, and what that means."""
+        mc = self.model_config
+        if not self.max_age_s:
+            log.warning(
+                "ai.model.max_input_age_ms = 0: input freshness is NOT checked; the node acts on inputs "
+                "of any age (a stalled camera or driver keeps the robot moving). Default: %.0f ms",
+                DEFAULT_MAX_INPUT_AGE_MS,
+            )
+        if not self.chunk_age_s:
+            log.warning("ai.model.max_chunk_age_ms = 0: queued chunk actions are sent however old their observation")
+        if not self.deadline_s:
+            log.warning("ai.model.model_deadline_ms = 0: a hung model is not reported")
+        if self.enable_control:
+            free = [j.name for j in self.config.robot.joints if j.max_velocity <= 0]
+            if free:
+                log.warning(
+                    "robot.joints %s have no max_velocity: their commands are not step-limited "
+                    "(set max_velocity, rad/s or m/s, to bound every step to max_velocity / control_rate_hz)",
+                    free,
+                )
+        log.info(
+            "guard: max_input_age_ms %g, max_chunk_age_ms %g, model_deadline_ms %g, rate cap %g Hz",
+            self.max_age_s * 1e3, self.chunk_age_s * 1e3, self.deadline_s * 1e3, mc.control_rate_hz or 30.0,
+        )
 
     # -- time ----------------------------------------------------------------------------------
 
@@ -265,11 +324,13 @@ class InferenceNode(_Node):
             order = self._joint_orders.setdefault(topic, rosio.JointOrder(self.joint_names))
 
             def decode(msg):
-                return rosio.joint_state_to_arrays(msg, order)
-        elif kind == "image":
-            decode = rosio.image_msg_to_array
-        elif kind == "compressed":
-            decode = rosio.compressed_image_msg_to_array
+                arrays = rosio.joint_state_to_arrays(msg, order)
+                for field, values in (("velocities", arrays.velocities), ("efforts", arrays.efforts)):
+                    if not np.all(np.isfinite(values)):  # the model would see them as it sees positions
+                        raise rosio.MessageError(f"JointState {field} contain NaN/inf")
+                return arrays
+        elif kind in ("image", "compressed"):
+            decode = self._image_decoder(spec)
         elif kind == "vector" and spec.msg_type == "geometry_msgs/PointStamped":
             decode = rosio.point_msg_to_array
         elif kind == "vector":
@@ -290,6 +351,36 @@ class InferenceNode(_Node):
             cache.put(topic, value, rosio.header_stamp(msg), received)
 
         return callback
+
+    def _image_decoder(self, spec: InputSpec):
+        """Decode, then hold the image to its robot.cameras[] entry: size and (raw images) encoding."""
+        raw = spec.kind == "image"
+        base = rosio.image_msg_to_array if raw else rosio.compressed_image_msg_to_array
+        index, camera = next(
+            ((i, c) for i, c in enumerate(self.config.robot.cameras) if c.name == spec.name), (None, None)
+        )
+        if camera is None:
+            return base
+        path = f"robot.cameras[{index}] ({camera.name})"
+        resize = self.model_config.image_mismatch == ModelConfig.RESIZE
+        want = (camera.height, camera.width)
+
+        def decode(msg):
+            if raw and camera.encoding and msg.encoding.lower() != camera.encoding.lower():
+                raise rosio.MessageError(
+                    f"Image encoding {msg.encoding!r}, but {path} is {camera.encoding!r}"
+                )
+            image = base(msg)
+            if camera.width and camera.height and image.shape[:2] != want:
+                if not resize:
+                    raise rosio.MessageError(
+                        f"Image {image.shape[1]}x{image.shape[0]}, but {path} is {camera.width}x{camera.height} "
+                        "(ai.model.image_mismatch: RESIZE resizes instead)"
+                    )
+                image = _resize(image, camera.width, camera.height)
+            return image
+
+        return decode
 
     def _reject(self, topic: str, reason: str) -> None:
         self.cache.reject(topic)
@@ -312,6 +403,8 @@ class InferenceNode(_Node):
             self._last_trigger_count = entry.count
             if self._reached_max():
                 return
+            if not self._admit():
+                return  # a trigger flood: control_rate_hz caps the cycles, the newest inputs wait
             if self._cycle(trigger_stamp=entry.stamp):
                 self._arm_drain()
 
@@ -330,7 +423,15 @@ class InferenceNode(_Node):
         if self._stop.is_set() or not self.queue_length():
             self._drain_timer.cancel()
             return
-        self._drain()
+        if self._admit():
+            self._drain()
+
+    def _admit(self) -> bool:
+        """The publish-rate cap: False (counted) when this cycle / drain would exceed control_rate_hz."""
+        if self.rate_cap.admit(time.monotonic()):
+            return True
+        self.stats.rate_capped += 1
+        return False
 
     # -- the cycle thread ----------------------------------------------------------------------
 
@@ -360,7 +461,13 @@ class InferenceNode(_Node):
             elif self._cycle_executor is not None:
                 self._cycle_executor.shutdown(timeout_sec=0.5)
                 self._cycle_executor = None
-        self._state = "stopped"
+        started = self._call_started
+        if started is not None and self.deadline_s and not self._call_hung and (
+            time.monotonic() - started > self.deadline_s
+        ):
+            self.stats.model_timeouts += 1  # still hung at the end of the run
+        if self._state != "error":
+            self._state = "stopped"
         self.done.set()
 
     def destroy_node(self) -> None:
@@ -378,8 +485,8 @@ class InferenceNode(_Node):
     def _run(self) -> None:
         try:
             self._run_timer()
-        except Exception:  # a bug here must be visible, and must not hang run_node
-            log.exception("inference thread crashed")
+        except BaseException as err:  # a bug here must be loud (ERROR diagnostic, exit code), never hang
+            self._crashed(err)
         finally:
             self.done.set()
 
@@ -387,11 +494,21 @@ class InferenceNode(_Node):
         try:
             while not self._stop.is_set() and not self.done.is_set():
                 self._cycle_executor.spin_once(timeout_sec=0.1)
-        except Exception:
+        except BaseException as err:
             if not self._stop.is_set():
-                log.exception("inference thread crashed")
+                self._crashed(err)
         finally:
             self.done.set()
+
+    def _crashed(self, err: BaseException) -> None:
+        """The cycle thread died: no more commands. Recorded in stats.fatal, so the run exits non-zero."""
+        with self._queue_lock:
+            self._queue.clear()
+        self.stats.fatal = f"inference thread crashed: {type(err).__name__}: {err}"
+        log.error("%s; no more commands are sent", self.stats.fatal, exc_info=err)
+        self._state = "error"
+        self._last_problem = self.stats.fatal
+        self.publish_diagnostics()
 
     def _reached_max(self) -> bool:
         if self.max_cycles and self.stats.cycles >= self.max_cycles:
@@ -415,11 +532,13 @@ class InferenceNode(_Node):
             with self._queue_lock:
                 queued = bool(self._queue)
             if queued:
-                self._drain()
+                if self._admit():
+                    self._drain()
             else:
                 if self._reached_max():
                     break
-                self._cycle()
+                if self._admit():
+                    self._cycle()
 
     def _check_inputs(self) -> tuple[dict, str]:
         now = self.now()
@@ -427,13 +546,30 @@ class InferenceNode(_Node):
         ok, reason = check_fresh(entries, self.required, self.max_age_s, now)
         if not ok:
             self.stats.skip(reason)
+            self.stats.stale_inputs += 1
             self._problem(reason, level="warning", detail=stale_ages_ms(entries, self.required, now))
-            with self._queue_lock:
-                if self._queue:
-                    self.stats.chunk_actions_discarded += len(self._queue)
-                    self._queue.clear()
+            self._halt()
             return entries, reason
         return entries, ""
+
+    def _halt(self) -> None:
+        """Stop commanding: drop the queue and re-anchor the next command on the measured position
+        (while nothing was commanded the robot may have been moved, or may still be moving)."""
+        self.limiter.reset()
+        with self._queue_lock:
+            if self._queue:
+                self.stats.chunk_actions_discarded += len(self._queue)
+                self._queue.clear()
+
+    def _observation_time(self, entries: dict) -> float:
+        """When the cycle's observation was taken: the oldest stamp / receipt of its required inputs."""
+        times = [min(entries[t].stamp, entries[t].received) for t in self.required if t in entries]
+        return min(times) if times else self.now()
+
+    def _measured(self) -> np.ndarray | None:
+        """The robot's latest measured joint positions (the step limit's reference at start)."""
+        entry = self.cache.get(self.joint_topic) if self.joint_topic else None
+        return None if entry is None else entry.value.positions
 
     def _observation(self, entries: dict) -> Observation:
         obs = Observation(joint_names=list(self.joint_names), task=self.default_task)
@@ -462,24 +598,48 @@ class InferenceNode(_Node):
         entries, reason = self._check_inputs()
         if reason:
             return False
+        observed_at = self._observation_time(entries)
         observation = self._observation(entries)
-        output = run_cycle(self.model, self.guard, observation, self.stats, on_error=self._model_error)
+        self._call_hung = False
+        self._call_started = time.monotonic()
+        try:
+            output = run_cycle(self.model, self.action_dim, observation, self.stats, on_error=self._model_error)
+        finally:
+            started, self._call_started = self._call_started, None
         if output is None:
             if self.stats.skip_reasons:
                 last = next(reversed(self.stats.skip_reasons))
                 self._problem(last, level="warning")
             return False
-        chunk = output.get("action_chunk")
+        if self.deadline_s and time.monotonic() - started > self.deadline_s:
+            if not self._call_hung:
+                self.stats.model_timeouts += 1
+            reason = f"model past its deadline (model_deadline_ms {self.deadline_s * 1e3:.0f}): result discarded"
+            self.stats.skip(reason)
+            self._halt()
+            self._problem(reason, level="error")
+            return False
+        age = self.now() - observed_at
+        if self.max_age_s and age > self.max_age_s:  # the model took long enough for the world to move
+            self.stats.stale_after_inference += 1
+            reason = f"stale after inference (observation older than {self.max_age_s * 1e3:.0f} ms when the model returned)"
+            self.stats.skip(reason)
+            self._halt()
+            self._problem(reason, level="warning")
+            return False
         if self.output_type == TRAJECTORY:
-            points = chunk if chunk is not None else np.asarray(output["actions"])[None]
-            self._publish_trajectory(points)
-        elif chunk is not None and len(chunk):
+            points = output.chunk if output.chunk is not None else output.actions[None]
+            sent = self._publish_trajectory(points)
+        elif output.chunk is not None:
             with self._queue_lock:
                 self.stats.chunk_actions_discarded += len(self._queue)
-                self._queue = collections.deque(np.asarray(chunk)[1:])
-            self._publish_action(np.asarray(chunk)[0])
+                self._queue = collections.deque(output.chunk[1:])
+                self._chunk_time = observed_at
+            sent = self._publish_action(output.chunk[0])
         else:
-            self._publish_action(output["actions"])
+            sent = self._publish_action(output.actions)
+        if not sent:
+            return False
         if trigger_stamp is not None:
             self.stats.input_latencies.append(max(0.0, self.now() - trigger_stamp))
         if self._trace_pub is not None:
@@ -499,8 +659,29 @@ class InferenceNode(_Node):
         with self._queue_lock:
             if not self._queue:
                 return
-            action = self._queue.popleft()
+            if self.chunk_age_s and self.now() - self._chunk_time > self.chunk_age_s:
+                expired = len(self._queue)
+                self._queue.clear()
+            else:
+                expired = 0
+                action = self._queue.popleft()
+        if expired:  # planned from an observation too old to act on now: the next tick runs the model
+            self.stats.chunk_actions_expired += expired
+            self.stats.skip(f"chunk expired (observation older than max_chunk_age_ms {self.chunk_age_s * 1e3:.0f})")
+            return
         self._publish_action(action)
+
+    def _watchdog(self) -> None:
+        """Diagnostics thread: a model call past model_deadline_ms is reported at once, as ERROR."""
+        started = self._call_started
+        if started is None or self._call_hung or time.monotonic() - started <= self.deadline_s:
+            return
+        self._call_hung = True
+        self.stats.model_timeouts += 1
+        self._problem(
+            f"model hung: no result within model_deadline_ms {self.deadline_s * 1e3:.0f}; no commands",
+            level="error",
+        )
 
     def _model_error(self, err: BaseException) -> None:
         self._problem(f"model error: {type(err).__name__}", level="error", exc=err)
@@ -537,18 +718,41 @@ class InferenceNode(_Node):
 
     # -- outputs -------------------------------------------------------------------------------
 
-    def _publish_action(self, action: np.ndarray) -> None:
+    def _publish_action(self, action: np.ndarray) -> bool:
+        command = self.limiter.command(action, time.monotonic(), self._measured())
+        if not self._guarded(command):
+            return False
+        positions = command.positions
         if self.output_type == JOINT_STATE:
-            msg = rosio.arrays_to_joint_state(self.joint_names, action, stamp=self.now())
+            msg = rosio.arrays_to_joint_state(self.joint_names, positions, stamp=self.now())
         elif self.output_type == TRAJECTORY:
-            msg = rosio.chunk_to_joint_trajectory(np.asarray(action)[None], self.joint_names, self.period_s)
+            msg = rosio.chunk_to_joint_trajectory(positions[None], self.joint_names, self.period_s)
         else:
-            msg = rosio.array_to_float64_multiarray(action)
-        self._send(msg, action)
+            msg = rosio.array_to_float64_multiarray(positions)
+        self._send(msg, positions)
+        return True
 
-    def _publish_trajectory(self, points: np.ndarray) -> None:
-        msg = rosio.chunk_to_joint_trajectory(points, self.joint_names, self.period_s)
-        self._send(msg, np.asarray(points)[0])
+    def _publish_trajectory(self, points: np.ndarray) -> bool:
+        times = self.period_s * np.arange(1, len(points) + 1)  # what chunk_to_joint_trajectory stamps
+        command = self.limiter.trajectory(points, times, time.monotonic(), self._measured())
+        if not self._guarded(command):
+            return False
+        msg = rosio.chunk_to_joint_trajectory(command.positions, self.joint_names, self.period_s)
+        self._send(msg, command.positions[0])
+        return True
+
+    def _guarded(self, command) -> bool:
+        """Count what the motion guard did to a command; False when it refused to send any."""
+        if command is None:
+            self.stats.no_reference += 1
+            reason = f"no measured joint position on {self.joint_topic} to limit the first step from"
+            self.stats.skip(reason)
+            self._problem(reason, level="warning")
+            return False
+        self.stats.step_limited += command.limited
+        self.stats.position_clipped += command.clipped
+        self.stats.max_step = max(self.stats.max_step, command.max_step)
+        return True
 
     def _send(self, msg: Any, first_action: np.ndarray) -> None:
         if self._publisher is None:
@@ -571,16 +775,30 @@ class InferenceNode(_Node):
             "starting": DiagnosticStatus.OK,
             "stopped": DiagnosticStatus.OK,
         }.get(self._state, DiagnosticStatus.ERROR if self._state == "error" else DiagnosticStatus.WARN)
+        started = self._call_started
+        if started is not None and self.deadline_s and time.monotonic() - started > self.deadline_s:
+            level = DiagnosticStatus.ERROR  # hung right now, whatever the last cycle said
         stats = self.stats
         counters = {
             "cycles": stats.cycles,
             "actions": stats.actions_published,
             "skipped": stats.skipped,
+            "stale_inputs": stats.stale_inputs,
+            "stale_after_inference": stats.stale_after_inference,
+            "rejected_messages": stats.rejected_messages,
+            "bad_outputs": stats.bad_outputs,
             "dropped_nonfinite": stats.dropped_nonfinite,
             "model_errors": stats.model_errors,
-            "rejected_messages": stats.rejected_messages,
+            "model_timeouts": stats.model_timeouts,
+            "step_limited": stats.step_limited,
+            "position_clipped": stats.position_clipped,
+            "max_step": round(stats.max_step, 6),
+            "rate_capped": stats.rate_capped,
+            "chunk_actions_expired": stats.chunk_actions_expired,
             "missed_ticks": stats.missed_ticks,
             "queued_actions": self.queue_length(),
+            "max_input_age_ms": round(self.max_age_s * 1e3, 3) if self.max_age_s else "off",
+            "model_deadline_ms": round(self.deadline_s * 1e3, 3) if self.deadline_s else "off",
         }
         recent = np.fromiter(itertools.islice(reversed(stats.latencies), DIAGNOSTICS_WINDOW), dtype=float)
         if recent.size:
@@ -724,6 +942,8 @@ def run_node(
             signal.signal(sig, handler)
         if node is not None:
             node.stop()
+            if stats.fatal:
+                log.error("the run ended early: %s", stats.fatal)
         spinning.set()
         if executor is not None:
             executor.wake()
