@@ -42,7 +42,10 @@ class TaskContext:
     init_qpos: np.ndarray
     init_qvel: np.ndarray
     init_ctrl: np.ndarray
-    action_mode: str                    # "torque": ctrl = action; "position": ctrl = center + scale*action
+    # "torque": ctrl = action; "position": ctrl = center + scale·action, except the joints marked
+    # in `action_relative`, whose ctrl = their measured position + scale·action (a step from where
+    # the joint is: smooth exploration, and a deployed policy needs no memory of its last command)
+    action_mode: str
     action_center: np.ndarray
     action_scale: np.ndarray
     ctrl_lower: np.ndarray
@@ -54,6 +57,7 @@ class TaskContext:
     default_target: np.ndarray = field(default_factory=lambda: np.zeros(3))
     params: dict[str, Any] = field(default_factory=dict)
     action_limit: float = 1.0           # actions are clipped to ±this (Isaac ports: effort limit / (gear·scale))
+    action_relative: np.ndarray | None = None  # bool per action: position mode, relative to the measured position
 
     @property
     def action_size(self) -> int:
@@ -83,11 +87,16 @@ class TaskContext:
             "or any body/site name of the MJCF"
         )
 
-    def action_to_ctrl(self, action: jax.Array) -> jax.Array:
+    def action_to_ctrl(self, action: jax.Array, joint_positions: jax.Array | None = None) -> jax.Array:
+        """The actuators' ctrl for an action; `joint_positions` (the controlled joints' measured
+        positions) is needed when some actions are relative."""
         action = jnp.clip(action, -self.action_limit, self.action_limit)
         if self.action_mode == "torque":
             return action
-        ctrl = self.action_center + self.action_scale * action
+        center = self.action_center
+        if self.action_relative is not None and self.action_relative.any():
+            center = jnp.where(self.action_relative, joint_positions, center)
+        ctrl = center + self.action_scale * action
         return jnp.clip(ctrl, self.ctrl_lower, self.ctrl_upper)
 
     def ctrl_to_action(self, ctrl: np.ndarray) -> np.ndarray:

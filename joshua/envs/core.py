@@ -237,6 +237,8 @@ class MjxEnv:
             "episode_return": jnp.zeros(()),
             "last_action": jnp.zeros(ctx.action_size),  # the action applied at the last step (0 at a start)
         }
+        if self.spec.init_info is not None:
+            info.update(self.spec.init_info(ctx))
         return data, info
 
     def reset(self, key: jax.Array) -> EnvState:
@@ -262,11 +264,14 @@ class MjxEnv:
         action = jnp.clip(action, -ctx.action_limit, ctx.action_limit)
         model = self._model_for(state.info["dr"])
         data0 = state.data
-        data = data0.replace(ctrl=ctx.action_to_ctrl(action).astype(data0.ctrl.dtype))
+        ctrl = ctx.action_to_ctrl(action, data0.qpos[ctx.joint_qpos])
+        data = data0.replace(ctrl=ctrl.astype(data0.ctrl.dtype))
         with fast_mjx.patched(self.fused_solve, self.unroll_linesearch):  # at trace time: this step only
             data = jax.lax.fori_loop(0, self.substeps, lambda _, d: mjx.step(model, d), data,
                                      unroll=self.unroll_substeps)
         info = {**state.info, "step": state.info["step"] + 1, "last_action": action}
+        if self.spec.update_info is not None:  # task state carried across steps (pick_place's latches)
+            info = self.spec.update_info(ctx, data, info)
         view = StepView(data, data0, action, info)
         diverged = physics_diverged(data)
         terminated = diverged
@@ -363,6 +368,7 @@ class MjxEnv:
             "action_limit": ctx.action_limit,
             "action_center": ctx.action_center.tolist(),
             "action_scale": ctx.action_scale.tolist(),
+            "action_relative": ([] if ctx.action_relative is None else ctx.action_relative.astype(bool).tolist()),
             "ctrl_lower": ctx.ctrl_lower.tolist(),
             "ctrl_upper": ctx.ctrl_upper.tolist(),
             "joint_names": ctx.joint_names,

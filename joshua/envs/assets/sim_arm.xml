@@ -12,7 +12,12 @@
       a joint-position command is the action for MJX training and for the real-time ROS sim robot;
     * the second finger mirrors `gripper` through a joint equality, so the gripper is one DoF;
     * cameras `front` (fixed) and `wrist` (on the hand, looking along the fingers);
-    * site `end_effector` sits between the finger pads (the grasp point).
+    * site `end_effector` sits between the finger pads (the grasp point);
+    * the arm's bodies are gravity-compensated (gravcomp="1"), as a real arm's joint controllers
+      are: without it the position actuators sag ~2 cm under the arm's weight, so a commanded
+      pose is not where the gripper ends up;
+    * the finger pads are 4 cm wide and 6 cm long, so a 5 cm box held between them cannot pivot
+      about the grip axis under its own weight.
   Coordinates: the table top is the plane z = 0, the arm base stands on it at the origin, +x is in
   front of the robot. Joint limits agree with conf/robot/sim_arm.yaml.
 -->
@@ -37,7 +42,7 @@
       <geom type="capsule" rgba="0.20 0.35 0.65 1"/>
     </default>
     <default class="finger">
-      <geom type="box" size="0.008 0.006 0.03" rgba="0.15 0.15 0.15 1" friction="1.5 0.01 0.001"
+      <geom type="box" size="0.02 0.006 0.03" rgba="0.15 0.15 0.15 1" friction="1.5 0.01 0.001"
             density="600"/>
       <joint type="slide" damping="2.0" armature="0.01"/>
     </default>
@@ -76,35 +81,35 @@
     <!-- Arm -->
     <body name="base" pos="0 0 0">
       <geom name="base_geom" class="joint_cap" type="cylinder" size="0.07 0.05" pos="0 0 0.05"/>
-      <body name="shoulder" pos="0 0 0.1">
+      <body name="shoulder" pos="0 0 0.1" gravcomp="1">
         <joint name="shoulder_pan" type="hinge" axis="0 0 1" range="-3.1416 3.1416"/>
         <geom name="shoulder_geom" class="joint_cap" fromto="0 0 0 0 0 0.1" size="0.055"/>
-        <body name="upper_arm" pos="0 0 0.1">
+        <body name="upper_arm" pos="0 0 0.1" gravcomp="1">
           <joint name="shoulder_lift" type="hinge" axis="0 1 0" range="-1.5708 1.5708"/>
           <geom name="shoulder_lift_cap" class="joint_cap" fromto="0 -0.06 0 0 0.06 0" size="0.05"/>
           <geom name="upper_arm_geom" class="link" fromto="0 0 0 0 0 0.3" size="0.04"/>
-          <body name="forearm" pos="0 0 0.3">
+          <body name="forearm" pos="0 0 0.3" gravcomp="1">
             <joint name="elbow" type="hinge" axis="0 1 0" range="-2.6180 2.6180"/>
             <geom name="elbow_cap" class="joint_cap" fromto="0 -0.05 0 0 0.05 0" size="0.042"/>
             <geom name="forearm_geom" class="link" fromto="0 0 0 0 0 0.28" size="0.033"/>
-            <body name="wrist_1_link" pos="0 0 0.28">
+            <body name="wrist_1_link" pos="0 0 0.28" gravcomp="1">
               <joint name="wrist_1" type="hinge" axis="0 1 0" range="-3.1416 3.1416"/>
               <geom name="wrist_1_geom" class="joint_cap" fromto="0 0 0 0 0 0.07" size="0.032"/>
-              <body name="wrist_2_link" pos="0 0 0.07">
+              <body name="wrist_2_link" pos="0 0 0.07" gravcomp="1">
                 <joint name="wrist_2" type="hinge" axis="0 0 1" range="-1.5708 1.5708"/>
                 <geom name="wrist_2_geom" class="joint_cap" fromto="0 -0.035 0.03 0 0.035 0.03"
                       size="0.03"/>
-                <body name="hand" pos="0 0 0.06">
+                <body name="hand" pos="0 0 0.06" gravcomp="1">
                   <joint name="wrist_3" type="hinge" axis="0 1 0" range="-3.1416 3.1416"/>
                   <geom name="palm" type="box" size="0.03 0.055 0.015" pos="0 0 0.015"
                         rgba="0.25 0.25 0.28 1"/>
                   <camera name="wrist" pos="0.045 0 0.0" xyaxes="0 1 0 1 0 0" fovy="75"/>
                   <site name="end_effector" pos="0 0 0.075" size="0.008" rgba="1 0.2 0.2 1"/>
-                  <body name="left_finger" pos="0 0 0.06">
+                  <body name="left_finger" pos="0 0 0.06" gravcomp="1">
                     <joint name="gripper" class="finger" axis="0 1 0" range="0 0.04"/>
                     <geom name="left_pad" class="finger" pos="0 0.008 0.0"/>
                   </body>
-                  <body name="right_finger" pos="0 0 0.06">
+                  <body name="right_finger" pos="0 0 0.06" gravcomp="1">
                     <joint name="gripper_mirror" class="finger" axis="0 -1 0" range="0 0.04"/>
                     <geom name="right_pad" class="finger" pos="0 -0.008 0.0"/>
                   </body>
@@ -131,8 +136,10 @@
 
   <contact>
     <pair name="object_table" geom1="object_geom" geom2="table"/>
-    <pair name="object_left" geom1="object_geom" geom2="left_pad"/>
-    <pair name="object_right" geom1="object_geom" geom2="right_pad"/>
+    <!-- Stiffer than MuJoCo's default soft contact (solref 0.02, solimp 0.9 0.95): a held box creeps
+         down through soft friction; these halve the creep of a box held still for 4 s. -->
+    <pair name="object_left" geom1="object_geom" geom2="left_pad" solref="0.01 1" solimp="0.95 0.99 0.001 0.5 2"/>
+    <pair name="object_right" geom1="object_geom" geom2="right_pad" solref="0.01 1" solimp="0.95 0.99 0.001 0.5 2"/>
     <pair name="left_table" geom1="left_pad" geom2="table"/>
     <pair name="right_table" geom1="right_pad" geom2="table"/>
   </contact>

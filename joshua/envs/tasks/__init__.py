@@ -24,6 +24,10 @@ class TaskSpec:
     # (ctx, data, info) → bool: success at the end of an episode (None: the task has none)
     success: Callable[..., jax.Array] | None = None
     default_solver: dict[str, Any] | None = None
+    # Task state carried across the steps of an episode: init_info(ctx) → extra info entries at a
+    # start; update_info(ctx, data, info) → info after each physics step, before terms see it.
+    init_info: Callable[[TaskContext], dict[str, Any]] | None = None
+    update_info: Callable[..., dict[str, Any]] | None = None
 
 
 TASKS: dict[str, TaskSpec] = {}

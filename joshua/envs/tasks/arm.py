@@ -38,9 +38,13 @@ def build_arm_context(
     center = data.ctrl.copy()
     scale = np.full(model.nu, float(params.get("action_scale", 1.0)))
     grip = joints.index("gripper") if "gripper" in joints else -1
+    # relative_actions: the arm's actions are steps from its measured position (±action_scale rad);
+    # the gripper's stays absolute, so "closed" squeezes with the actuator's full force.
+    relative = np.full(model.nu, bool(params.get("relative_actions", False)))
     if grip >= 0:  # the gripper action spans its full range: −1 closed, +1 open
         center[grip] = 0.5 * (lower[grip] + upper[grip])
         scale[grip] = 0.5 * (upper[grip] - lower[grip])
+        relative[grip] = False
     ee = _id(model, mujoco.mjtObj.mjOBJ_SITE, params.get("end_effector", "end_effector"), "site")
     obj = _id(model, mujoco.mjtObj.mjOBJ_BODY, params.get("object", "object"), "body")
     target_body = _id(model, mujoco.mjtObj.mjOBJ_BODY, params.get("target", "target"), "body")
@@ -59,6 +63,7 @@ def build_arm_context(
         action_mode="position",
         action_center=center,
         action_scale=scale,
+        action_relative=relative,
         ctrl_lower=lower,
         ctrl_upper=upper,
         points={"end_effector": ("site", ee), "object": ("body", obj), "target": ("info", -1)},

@@ -40,24 +40,35 @@ def randomize_init(
 def randomize_target(
     ctx: TaskContext, key: jax.Array, start: Start,
     low: Sequence[float] = (0.25, -0.3, 0.05), high: Sequence[float] = (0.6, 0.3, 0.4),
+    table_fraction: float = 0.0, table_z: float = 0.025,
 ) -> Start:
-    """Target position uniform in the box [low, high] (world frame, m)."""
-    target = jax.random.uniform(key, (3,), minval=jnp.asarray(low), maxval=jnp.asarray(high))
+    """Target position uniform in the box [low, high] (world frame, m); with probability
+    `table_fraction` its height is `table_z` instead (a goal on the table: pick_place's box
+    resting there)."""
+    k1, k2 = jax.random.split(key)
+    target = jax.random.uniform(k1, (3,), minval=jnp.asarray(low), maxval=jnp.asarray(high))
+    if table_fraction > 0:
+        target = target.at[2].set(jnp.where(jax.random.uniform(k2) < table_fraction, table_z, target[2]))
     return {**start, "target": target}
 
 
 @register("resets")
 def randomize_object(
     ctx: TaskContext, key: jax.Array, start: Start, body: str = "object",
-    low: Sequence[float] = (0.35, -0.15), high: Sequence[float] = (0.55, 0.15),
+    low: Sequence[float] = (0.35, -0.15), high: Sequence[float] = (0.55, 0.15), yaw: float = 0.0,
 ) -> Start:
-    """The object's free-joint x, y uniform in [low, high]."""
+    """The object's free-joint x, y uniform in [low, high], and its yaw uniform in ±`yaw` rad."""
     import mujoco
 
     bid = mujoco.mj_name2id(ctx.mj_model, mujoco.mjtObj.mjOBJ_BODY, body)
     adr = int(ctx.mj_model.jnt_qposadr[ctx.mj_model.body_jntadr[bid]])
-    xy = jax.random.uniform(key, (2,), minval=jnp.asarray(low), maxval=jnp.asarray(high))
-    return {**start, "qpos": start["qpos"].at[adr : adr + 2].set(xy)}
+    k1, k2 = jax.random.split(key)
+    xy = jax.random.uniform(k1, (2,), minval=jnp.asarray(low), maxval=jnp.asarray(high))
+    qpos = start["qpos"].at[adr : adr + 2].set(xy)
+    if yaw > 0:
+        angle = jax.random.uniform(k2, (), minval=-yaw, maxval=yaw)
+        qpos = qpos.at[adr + 3 : adr + 7].set(jnp.array([jnp.cos(angle / 2), 0.0, 0.0, jnp.sin(angle / 2)]))
+    return {**start, "qpos": qpos}
 
 
 @register("resets")

@@ -13,6 +13,16 @@ def _distance(ctx: TaskContext, step: StepView, a: str, b: str) -> jax.Array:
     return jnp.linalg.norm(ctx.point(step.data, step.info, a) - ctx.point(step.data, step.info, b))
 
 
+def _gated(step: StepView, value: jax.Array, gate: str) -> jax.Array:
+    """`value` where the task's info flag `gate` is set (e.g. pick_place's "reached": the gripper
+    has been at the box this episode), else 0; no gate: `value`."""
+    if not gate:
+        return value
+    if gate not in step.info:
+        raise ValueError(f"reward gate {gate!r}: the task keeps no such flag (has {', '.join(sorted(step.info))})")
+    return value * step.info[gate].astype(value.dtype)
+
+
 @register("rewards")
 def distance_reward(
     ctx: TaskContext,
@@ -21,24 +31,48 @@ def distance_reward(
     b: str = "target",
     kind: str = "tanh",
     scale: float = 0.1,
+    gate: str = "",
 ) -> jax.Array:
-    """Closeness of points a and b: `linear` −d, `tanh` 1 − tanh(d/scale), `exp` exp(−d²/scale²)."""
+    """Closeness of points a and b: `linear` −d, `tanh` 1 − tanh(d/scale), `exp` exp(−d²/scale²);
+    only while the info flag `gate` is set, if one is named."""
     d = _distance(ctx, step, a, b)
     if kind == "linear":
-        return -d
-    if kind == "tanh":
-        return 1.0 - jnp.tanh(d / scale)
-    if kind == "exp":
-        return jnp.exp(-jnp.square(d / scale))
-    raise ValueError(f"distance_reward: kind {kind!r} is not one of linear, tanh, exp")
+        value = -d
+    elif kind == "tanh":
+        value = 1.0 - jnp.tanh(d / scale)
+    elif kind == "exp":
+        value = jnp.exp(-jnp.square(d / scale))
+    else:
+        raise ValueError(f"distance_reward: kind {kind!r} is not one of linear, tanh, exp")
+    return _gated(step, value, gate)
 
 
 @register("rewards")
 def success_bonus(
-    ctx: TaskContext, step: StepView, a: str = "end_effector", b: str = "target", threshold: float = 0.05
+    ctx: TaskContext, step: StepView, a: str = "end_effector", b: str = "target", threshold: float = 0.05,
+    gate: str = "",
 ) -> jax.Array:
-    """1 while points a and b are closer than `threshold` (m)."""
-    return (_distance(ctx, step, a, b) < threshold).astype(jnp.float32)
+    """1 while points a and b are closer than `threshold` (m) (and the info flag `gate` is set)."""
+    return _gated(step, (_distance(ctx, step, a, b) < threshold).astype(jnp.float32), gate)
+
+
+@register("rewards")
+def contact_penalty(ctx: TaskContext, step: StepView, pairs: tuple[str, ...] = ("left_table", "right_table")) -> jax.Array:
+    """−1 while any of the MJCF's named contact `pairs` touches (e.g. the fingers on the table)."""
+    import mujoco
+    import numpy as np
+
+    ids = [mujoco.mj_name2id(ctx.mj_model, mujoco.mjtObj.mjOBJ_PAIR, p) for p in pairs]
+    missing = [p for p, i in zip(pairs, ids, strict=True) if i < 0]
+    if missing:
+        raise ValueError(f"contact_penalty: the MJCF has no contact pair {missing}")
+    geoms = {(int(ctx.mj_model.pair_geom1[i]), int(ctx.mj_model.pair_geom2[i])) for i in ids}
+    contact = step.data._impl.contact
+    if contact.dist.shape[0] == 0:
+        return jnp.zeros(())
+    g1, g2 = np.array([g[0] for g in geoms]), np.array([g[1] for g in geoms])
+    match = ((contact.geom1[:, None] == g1) & (contact.geom2[:, None] == g2)).any(axis=1)
+    return -jnp.any(match & (contact.dist < 0)).astype(jnp.float32)
 
 
 @register("rewards")

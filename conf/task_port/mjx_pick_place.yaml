@@ -1,0 +1,24 @@
+# @package _global_
+# PPO settings for `task=pick_place` (picked by train.yaml's `task_port: ${backend}_${task}`):
+# Brax's PPO scheme (10-step segments, vtrace advantage, tanh-normal policy) with MuJoCo
+# Playground's published PandaPickCube hyperparameters: γ 0.97, unroll 10, 8 updates per batch,
+# lr 1e-3, entropy 2e-2, gradient clip 1, 2048 envs × 512 × 32 minibatches, 20M steps. Command-line
+# `backend.*` overrides still win.
+backend:
+  num_envs: 2048
+  num_steps: 80
+  total_timesteps: 20000000
+  learning_rate: 1.0e-3
+  gamma: 0.97
+  gae_lambda: 0.95
+  clip_coef: 0.3
+  ent_coef: 0.02
+  reward_scale: 1.0
+  update_epochs: 8
+  num_minibatches: 32
+  max_grad_norm: 1.0
+  segment_length: 10
+  advantage_form: vtrace
+  policy_distribution: tanh_normal
+  network_init: lecun_uniform
+  eval_envs: 256
