@@ -44,9 +44,11 @@ def _check_enum(value: Any, enum: EnumDescriptor, path: str) -> None:
         raise ConfigError(f"{path}: expected a {enum.name} name, got {type(value).__name__} {value!r}")
     names = [v.name for v in enum.values]
     if value not in names:
+        # the 0 value of a proto3 enum (FORMAT_UNSPECIFIED, ...) means "unset": not a choice to offer
+        offered = [v.name for v in enum.values if not (v.number == 0 and v.name.endswith("UNSPECIFIED"))]
         raise ConfigError(
-            f"{path}: unknown {enum.name} value {value!r}{closest(value, names)}; "
-            f"allowed: {', '.join(names)}"
+            f"{path}: unknown {enum.name} value {value!r}{closest(value, offered)}; "
+            f"allowed: {', '.join(offered)}"
         )
 
 

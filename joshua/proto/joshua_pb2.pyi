@@ -488,7 +488,7 @@ class TrackingConfig(_message.Message):
     def __init__(self, backend: _Optional[str] = ..., uri: _Optional[str] = ..., experiment: _Optional[str] = ..., run_name: _Optional[str] = ..., tags: _Optional[_Mapping[str, str]] = ...) -> None: ...
 
 class DataStoreConfig(_message.Message):
-    __slots__ = ("base_path", "format", "episode_index", "metadata", "storage", "repo_id", "fps", "episode_time_s", "num_episodes", "reset_time_s", "auto_start", "control_topic", "teleop", "video_codec", "use_images", "max_input_age_ms", "upload_retries")
+    __slots__ = ("base_path", "format", "episode_index", "metadata", "storage", "repo_id", "fps", "episode_time_s", "num_episodes", "reset_time_s", "auto_start", "control_topic", "teleop", "video_codec", "use_images", "max_input_age_ms", "upload_retries", "max_frame_gap_s", "frame_gap_policy", "on_interrupt", "episode_info_topic", "discard_failed", "reset_service", "reset_timeout_s")
     class Format(int, metaclass=_enum_type_wrapper.EnumTypeWrapper):
         __slots__ = ()
         FORMAT_UNSPECIFIED: _ClassVar[DataStoreConfig.Format]
@@ -551,6 +551,13 @@ class DataStoreConfig(_message.Message):
     USE_IMAGES_FIELD_NUMBER: _ClassVar[int]
     MAX_INPUT_AGE_MS_FIELD_NUMBER: _ClassVar[int]
     UPLOAD_RETRIES_FIELD_NUMBER: _ClassVar[int]
+    MAX_FRAME_GAP_S_FIELD_NUMBER: _ClassVar[int]
+    FRAME_GAP_POLICY_FIELD_NUMBER: _ClassVar[int]
+    ON_INTERRUPT_FIELD_NUMBER: _ClassVar[int]
+    EPISODE_INFO_TOPIC_FIELD_NUMBER: _ClassVar[int]
+    DISCARD_FAILED_FIELD_NUMBER: _ClassVar[int]
+    RESET_SERVICE_FIELD_NUMBER: _ClassVar[int]
+    RESET_TIMEOUT_S_FIELD_NUMBER: _ClassVar[int]
     base_path: str
     format: DataStoreConfig.Format
     episode_index: bool
@@ -568,7 +575,14 @@ class DataStoreConfig(_message.Message):
     use_images: bool
     max_input_age_ms: float
     upload_retries: int
-    def __init__(self, base_path: _Optional[str] = ..., format: _Optional[_Union[DataStoreConfig.Format, str]] = ..., episode_index: _Optional[bool] = ..., metadata: _Optional[_Mapping[str, str]] = ..., storage: _Optional[_Union[DataStoreConfig.Storage, _Mapping]] = ..., repo_id: _Optional[str] = ..., fps: _Optional[float] = ..., episode_time_s: _Optional[float] = ..., num_episodes: _Optional[int] = ..., reset_time_s: _Optional[float] = ..., auto_start: _Optional[bool] = ..., control_topic: _Optional[str] = ..., teleop: _Optional[str] = ..., video_codec: _Optional[str] = ..., use_images: _Optional[bool] = ..., max_input_age_ms: _Optional[float] = ..., upload_retries: _Optional[int] = ...) -> None: ...
+    max_frame_gap_s: float
+    frame_gap_policy: str
+    on_interrupt: str
+    episode_info_topic: str
+    discard_failed: bool
+    reset_service: str
+    reset_timeout_s: float
+    def __init__(self, base_path: _Optional[str] = ..., format: _Optional[_Union[DataStoreConfig.Format, str]] = ..., episode_index: _Optional[bool] = ..., metadata: _Optional[_Mapping[str, str]] = ..., storage: _Optional[_Union[DataStoreConfig.Storage, _Mapping]] = ..., repo_id: _Optional[str] = ..., fps: _Optional[float] = ..., episode_time_s: _Optional[float] = ..., num_episodes: _Optional[int] = ..., reset_time_s: _Optional[float] = ..., auto_start: _Optional[bool] = ..., control_topic: _Optional[str] = ..., teleop: _Optional[str] = ..., video_codec: _Optional[str] = ..., use_images: _Optional[bool] = ..., max_input_age_ms: _Optional[float] = ..., upload_retries: _Optional[int] = ..., max_frame_gap_s: _Optional[float] = ..., frame_gap_policy: _Optional[str] = ..., on_interrupt: _Optional[str] = ..., episode_info_topic: _Optional[str] = ..., discard_failed: _Optional[bool] = ..., reset_service: _Optional[str] = ..., reset_timeout_s: _Optional[float] = ...) -> None: ...
 
 class AIConfig(_message.Message):
     __slots__ = ("model", "training", "data_store", "tracking")
