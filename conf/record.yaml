@@ -20,6 +20,12 @@ ai:
     num_episodes: 2         # stop after this many saved episodes; 0 = until "stop"
     control_topic: /recorder/control
     max_input_age_ms: 250   # an input older than this at a frame tick drops the frame
+    max_frame_gap_s: 0.25   # an episode with two frames further apart than this (capture time) is ...
+    frame_gap_policy: mark  # ... marked (joshua/frame_gap_exceeded) or, with discard, not saved
+    on_interrupt: discard   # Ctrl-C / SIGTERM: discard | save the open episode, then exit
+    episode_info_topic: ""  # std_msgs/String JSON from the robot/sim, stored per episode; "state": success|timeout|failure ends it
+    discard_failed: false   # with episode_info_topic: discard episodes whose last info says "success": false
+    reset_service: ""       # std_srvs/Trigger called before each episode (e.g. /sim/reset_episode)
 
 run:
   name: record

@@ -6,7 +6,10 @@ defaults:
   - _self_
 storage:
   type: CLOUD
-  url: s3://joshua-datasets/${robot.name}_lerobot
+  # a url ending in "/" is where datasets live: each goes under its own name (base_path's last folder),
+  # e.g. s3://joshua-datasets/sim_arm_lerobot; a url without it is taken as the dataset's own prefix.
+  # The uploader refuses a prefix that holds another dataset (.joshua/dataset.json names its owner).
+  url: s3://joshua-datasets/
   options:
     client_kwargs.endpoint_url: http://127.0.0.1:9000   # e.g. MinIO; drop for AWS S3
 upload_retries: 5

@@ -148,6 +148,27 @@ class EpisodeBuffer:
     def tasks(self) -> list[str]:
         return sorted(set(self.task))
 
+    def max_frame_gap(self) -> float:
+        """Largest capture-time step between two consecutive frames (s); 1/fps when nothing was lost."""
+        if len(self.stamp) < 2:
+            return 0.0
+        return float(np.max(np.diff(np.asarray(self.stamp, dtype=np.float64))))
+
+
+@dataclass(frozen=True)
+class EpisodeMeta:
+    """What is stored with an episode besides its frames (LeRobot: meta/episodes columns; the other
+    formats: the episode's completion marker)."""
+
+    max_frame_gap_s: float = 0.0  # largest capture-time gap between two consecutive frames
+    frame_gap_exceeded: bool = False  # over data_store.max_frame_gap_s (kept because frame_gap_policy is "mark")
+    info: dict = field(default_factory=dict)  # the robot's last episode info (data_store.episode_info_topic)
+
+    @property
+    def success(self) -> bool | None:
+        value = self.info.get("success")
+        return value if isinstance(value, bool) else None
+
 
 @dataclass(frozen=True)
 class EpisodeInfo:
@@ -158,6 +179,7 @@ class EpisodeInfo:
     tasks: tuple[str, ...]
     files: tuple[str, ...]
     save_seconds: float = 0.0
+    meta: EpisodeMeta = field(default_factory=EpisodeMeta)
 
 
 @dataclass
@@ -170,6 +192,7 @@ class Episode:
     action: np.ndarray  # (T, A) float32
     timestamp: np.ndarray  # (T,) float
     task: list[str]
+    capture_time: np.ndarray | None = None  # (T,) s since the epoch; None for a dataset recorded without it
 
     def __len__(self) -> int:
         return len(self.timestamp)
@@ -204,8 +227,8 @@ class EpisodeWriter(ABC):
         """Append one frame to the current episode."""
 
     @abstractmethod
-    def end_episode(self) -> EpisodeInfo:
-        """Save the current episode durably and return what was written."""
+    def end_episode(self, meta: EpisodeMeta | None = None) -> EpisodeInfo:
+        """Save the current episode (with `meta`) durably and return what was written."""
 
     @abstractmethod
     def discard_episode(self) -> None:

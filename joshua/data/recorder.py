@@ -17,11 +17,12 @@ import queue
 import sys
 import threading
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
 from joshua.config import ConfigError
-from joshua.data.episodes import DatasetSchema, EpisodeInfo, EpisodeWriter, Frame, StorageError
+from joshua.data.episodes import DatasetSchema, EpisodeInfo, EpisodeMeta, EpisodeWriter, Frame, StorageError
 from joshua.data.storage import RemoteStore, Uploader, check_writable, storage_options
 from joshua.data.writers import make_writer
 from joshua.proto import joshua_pb2
@@ -29,6 +30,18 @@ from joshua.proto import joshua_pb2
 log = logging.getLogger(__name__)
 
 QUEUE_SECONDS = 3.0  # frames the writer may fall behind (e.g. during a save) before one is dropped
+EPISODE_OVER = ("success", "timeout", "failure")  # episode info "state" values that end the episode
+
+
+class ResetError(RuntimeError):
+    """The robot could not start a fresh episode (data_store.reset_service failed or timed out)."""
+
+
+@dataclass(frozen=True)
+class _Save:
+    """A save request, with the robot's last episode info at the moment it was asked for."""
+
+    info: dict
 
 
 class Command(enum.StrEnum):
@@ -65,6 +78,11 @@ class SessionStats:
     boundary_waits: list[float] = field(default_factory=list)  # seconds from "save" until the next start is possible
     errors: list[str] = field(default_factory=list)
     saved: list[EpisodeInfo] = field(default_factory=list)
+    frame_gaps: list[float] = field(default_factory=list)  # largest capture-time gap of each saved episode
+    gap_marked: int = 0  # saved, flagged: a gap over max_frame_gap_s
+    gap_discarded: int = 0  # discarded: a gap over max_frame_gap_s with frame_gap_policy "discard"
+    failed_discarded: int = 0  # discarded: the robot said success false (discard_failed)
+    unuploaded: list[int] = field(default_factory=list)  # CLOUD: completed locally, not on the remote
 
     def drop(self, reason: str) -> None:
         self.frames_dropped += 1
@@ -79,6 +97,11 @@ class SessionStats:
             "frames_dropped": self.frames_dropped,
             "boundary_wait_max_s": round(max(waits), 3) if waits else 0.0,
             "boundary_wait_mean_s": round(sum(waits) / len(waits), 3) if waits else 0.0,
+            "max_frame_gap_s": round(max(self.frame_gaps), 3) if self.frame_gaps else 0.0,
+            "episodes_gap_marked": self.gap_marked,
+            "episodes_gap_discarded": self.gap_discarded,
+            "episodes_failed_discarded": self.failed_discarded,
+            "episodes_unuploaded": len(self.unuploaded),
             "errors": len(self.errors),
         }
 
@@ -97,7 +120,7 @@ class RecordingSession:
         self.stats = SessionStats()
         fps = writer.schema.fps
         # unbounded, so a command is never refused; frames are capped by `_max_queued`
-        self._queue: queue.Queue[Frame | Command | None] = queue.Queue()
+        self._queue: queue.Queue[Frame | Command | _Save | None] = queue.Queue()
         self._max_queued = max(8, int(QUEUE_SECONDS * fps))
         self._saves_requested = 0
         self._saving = 0  # saves queued or running: no frames are taken until they are durable
@@ -107,9 +130,13 @@ class RecordingSession:
         self._episode_frames = 0  # frames accepted into the current episode
         self._episode_started = 0.0
         self._reset_until = 0.0
+        self._starting = 0  # starts waiting for the robot's reset: no frames until it is done
+        self._info: dict = {}  # the robot's newest episode info during the open episode
         self._thread: threading.Thread | None = None
         self.done = threading.Event()
-        self.fatal: StorageError | None = None
+        self.fatal: StorageError | ResetError | None = None
+        # called in the writer thread before each episode begins (the robot's reset); ResetError stops the session
+        self.before_start: Callable[[], None] | None = None
 
     # -- control (any thread) ---------------------------------------------------------------------
 
@@ -117,6 +144,7 @@ class RecordingSession:
         """Open the dataset and the writer thread; `start` (default data_store.auto_start) begins episode one."""
         self._episode_index = self.writer.open()
         if self.uploader is not None:
+            self.uploader.claim()  # before anything is recorded: a remote prefix of another dataset is refused
             self.uploader.start()
             if self.writer.num_episodes:
                 self.uploader.submit(list(range(self.writer.num_episodes)))  # finish what a crash left
@@ -134,7 +162,7 @@ class RecordingSession:
         with self._lock:
             elapsed = time.monotonic() - self._episode_started if self._state == State.RECORDING else 0.0
             return {
-                "state": "saving" if self._saving else self._state.value,
+                "state": "saving" if self._saving else "resetting" if self._starting else self._state.value,
                 "episode": self._episode_index,
                 "frames": self._episode_frames,
                 "elapsed_s": round(elapsed, 2),
@@ -153,18 +181,65 @@ class RecordingSession:
                 return f"already recording episode {self._episode_index}"
             if command in (Command.SAVE, Command.DISCARD) and state != State.RECORDING:
                 return f"not recording (state {state.value})"
+            note = ""
+            if command == Command.SAVE and self.store.discard_failed and self._info.get("success") is False:
+                command, note = Command.DISCARD, " (the robot reported success false; discard_failed)"
+                self.stats.failed_discarded += 1
+            item: Command | _Save = command
             if command in (Command.START, Command.RERECORD):
                 self._state = State.RECORDING
                 self._episode_frames = 0
                 self._episode_started = time.monotonic()
+                self._info = {}
+                self._starting += self.before_start is not None
             elif command in (Command.SAVE, Command.DISCARD):
                 self._state = State.IDLE
                 self._saves_requested += command == Command.SAVE
                 self._saving += command == Command.SAVE
+                if command == Command.SAVE:
+                    item = _Save(dict(self._info))
             elif command == Command.STOP:
                 self._state = State.STOPPED
-            self._queue.put(command)
-        return f"{command.value}: ok"
+            self._queue.put(item)
+        if note:
+            log.info("episode %d discarded%s", self._episode_index, note)
+        return f"{command.value}: ok{note}"
+
+    def report_episode_info(self, info: dict, now: float | None = None) -> bool:
+        """The robot's episode info (data_store.episode_info_topic): kept as the open episode's newest;
+        a "state" of success / timeout / failure ends the episode like an automatic save. Returns True then."""
+        with self._lock:
+            if self._state != State.RECORDING or self._starting:
+                return False  # between episodes: the info of one that is over, or of one not begun
+            self._info = dict(info)
+            over = info.get("state") in EPISODE_OVER and self._episode_frames > 0
+        if over:
+            log.info("episode %d over: the robot reports %s", self._episode_index, info.get("state"))
+            self._end_automatic(time.monotonic() if now is None else now)
+        return over
+
+    def interrupt(self) -> str:
+        """SIGINT / SIGTERM: save or discard the open episode (data_store.on_interrupt), then stop."""
+        with self._lock:
+            recording = self._state == State.RECORDING and self._episode_frames > 0
+        answer = ""
+        if recording and self.store.on_interrupt == "save":
+            answer = self.command(Command.SAVE)
+        self.command(Command.STOP)
+        return answer or "open episode not saved"
+
+    def _end_automatic(self, now: float) -> None:
+        """Save the episode (an automatic end), then stop after num_episodes or pause before the next."""
+        store = self.store
+        answer = self.command(Command.SAVE)
+        if not answer.startswith(("save: ok", "discard: ok")):
+            return  # someone else ended it first
+        if store.num_episodes and self._saves_requested >= store.num_episodes:
+            self.command(Command.STOP)
+        elif store.auto_start:
+            with self._lock:
+                self._state = State.RESETTING
+                self._reset_until = now + store.reset_time_s
 
     def poll(self, now: float | None = None) -> None:
         """Automatic episodes: save after episode_time_s, restart after reset_time_s, stop after num_episodes."""
@@ -173,13 +248,7 @@ class RecordingSession:
         with self._lock:
             state, started, frames = self._state, self._episode_started, self._episode_frames
         if state == State.RECORDING and store.episode_time_s and now - started >= store.episode_time_s and frames:
-            self.command(Command.SAVE)
-            if store.num_episodes and self._saves_requested >= store.num_episodes:
-                self.command(Command.STOP)
-            elif store.auto_start:
-                with self._lock:
-                    self._state = State.RESETTING
-                    self._reset_until = now + store.reset_time_s
+            self._end_automatic(now)
         elif state == State.RESETTING and now >= self._reset_until:
             with self._lock:
                 self._state = State.IDLE
@@ -188,8 +257,8 @@ class RecordingSession:
     def submit_frame(self, frame: Frame | None, drop_reason: str = "") -> bool:
         """Called at every frame tick while recording; `None` with a reason counts a dropped frame."""
         with self._lock:
-            if self._state != State.RECORDING or self._saving:
-                return False  # idle, or the next episode waits until the last one is durable
+            if self._state != State.RECORDING or self._saving or self._starting:
+                return False  # idle, or the next episode waits until the last one is durable (and the robot reset)
             if frame is None:
                 self.stats.drop(drop_reason or "no data")
                 return False
@@ -221,6 +290,7 @@ class RecordingSession:
             self.uploader.wait(timeout)
             self.uploader.close(5)
             self.stats.errors += self.uploader.errors
+            self.stats.unuploaded = self.uploader.pending(list(range(self.writer.num_episodes)))
         self.done.set()
         return self.stats
 
@@ -234,7 +304,7 @@ class RecordingSession:
                     return
                 if self.fatal is None:
                     self._handle(item)
-            except StorageError as err:
+            except (StorageError, ResetError) as err:
                 self.fatal = err
                 self.stats.errors.append(str(err))
                 log.error("%s", err)
@@ -251,7 +321,7 @@ class RecordingSession:
             finally:
                 self._queue.task_done()
 
-    def _handle(self, item: Frame | Command) -> None:
+    def _handle(self, item: Frame | Command | _Save) -> None:
         writer = self.writer
         if isinstance(item, Frame):
             if writer.recording:
@@ -263,13 +333,22 @@ class RecordingSession:
                 writer.discard_episode()
                 self.stats.episodes_discarded += 1
                 log.info("episode %d discarded; recording it again", self._episode_index)
-            index = writer.begin_episode()
+            try:
+                if self.before_start is not None:
+                    self.before_start()  # a fresh (randomised) episode on the robot before the first frame
+                index = writer.begin_episode()
+            finally:
+                with self._lock:
+                    if self.before_start is not None:
+                        self._starting = max(0, self._starting - 1)
+                        self._episode_started = time.monotonic()  # the episode's time starts after the reset
+                        self._episode_frames = 0
             with self._lock:
                 self._episode_index = index
             log.info("recording episode %d", index)
-        elif item == Command.SAVE:
+        elif isinstance(item, _Save):
             try:
-                self._save()
+                self._save(item.info)
             finally:
                 with self._lock:  # the episode is durable (or failed): the next one may take frames now
                     self._saving -= 1
@@ -287,24 +366,42 @@ class RecordingSession:
                 log.info("episode %d not saved (session stopped)", self._episode_index)
             self.done.set()
 
-    def _save(self) -> None:
+    def _save(self, robot_info: dict) -> None:
         writer = self.writer
-        if not writer.recording:
+        if not writer.recording or writer.buffer is None:
             return
         start = time.perf_counter()
-        if writer.buffer is not None and len(writer.buffer) == 0:
+        if len(writer.buffer) == 0:
             writer.discard_episode()
             log.warning("episode %d had no frames; nothing saved", self._episode_index)
             return
+        gap = writer.buffer.max_frame_gap()
+        limit = self.store.max_frame_gap_s
+        exceeded = bool(limit) and gap > limit
+        if exceeded and self.store.frame_gap_policy == "discard":
+            writer.discard_episode()
+            self.stats.episodes_discarded += 1
+            self.stats.gap_discarded += 1
+            log.warning(
+                "episode %d discarded: frames %.3f s apart (max_frame_gap_s %.3f, frame_gap_policy discard)",
+                self._episode_index, gap, limit,
+            )
+            return
         lock = self.uploader.lock if self.uploader is not None else _NO_LOCK
         with lock:
-            info = writer.end_episode()
+            info = writer.end_episode(EpisodeMeta(max_frame_gap_s=gap, frame_gap_exceeded=exceeded, info=robot_info))
         self.stats.boundary_waits.append(time.perf_counter() - start)
         self.stats.episodes_saved += 1
         self.stats.saved.append(info)
+        self.stats.frame_gaps.append(gap)
+        self.stats.gap_marked += exceeded
         with self._lock:
             self._episode_index = info.index + 1
-        log.info("episode %d saved: %d frames in %.2f s", info.index, info.length, info.save_seconds)
+        log.info(
+            "episode %d saved: %d frames in %.2f s; largest frame gap %.3f s%s",
+            info.index, info.length, info.save_seconds, gap,
+            f" (over max_frame_gap_s {limit:g}: marked frame_gap_exceeded)" if exceeded else "",
+        )
         if self.uploader is not None:
             self.uploader.submit(list(range(writer.num_episodes)))
 
@@ -397,7 +494,24 @@ def run_recording(config: joshua_pb2.SystemConfig) -> SessionStats:
     _print_summary(config, stats)
     if session.fatal is not None:
         raise SystemExit(f"recording stopped: {session.fatal}")
+    if stats.unuploaded:
+        raise SystemExit(unuploaded_message(config, session))
     return stats
+
+
+def unuploaded_message(config: joshua_pb2.SystemConfig, session: RecordingSession) -> str:
+    """What a run that leaves episodes off the remote says as it exits non-zero: how many, why, how to resume."""
+    store = config.ai.data_store
+    root, url = dataset_root(config), store.storage.url
+    missing = session.stats.unuploaded
+    last = session.stats.errors[-1] if session.stats.errors else "the upload did not finish in time"
+    options = " ".join(f"--option {k}={v}" for k, v in sorted(store.storage.options.items()))
+    return (
+        f"{len(missing)} of {session.writer.num_episodes} episode(s) are not uploaded to {url} "
+        f"(episodes {', '.join(map(str, missing))}; last error: {last}). They are complete in {root}. "
+        f"To resume: start the same record command again (it uploads them before recording anything), "
+        f"or run `python -m joshua.data upload {root} {url}{' ' + options if options else ''}`"
+    )
 
 
 def _print_summary(config: joshua_pb2.SystemConfig, stats: SessionStats) -> None:

@@ -15,6 +15,11 @@ DataStoreConfig = joshua_pb2.DataStoreConfig
 DEFAULT_CONTROL_TOPIC = "/recorder/control"
 DEFAULT_MAX_INPUT_AGE_MS = 250.0
 DEFAULT_UPLOAD_RETRIES = 5
+DEFAULT_RESET_TIMEOUT_S = 10.0
+DEFAULT_FRAME_GAP_POLICY = "mark"
+DEFAULT_ON_INTERRUPT = "discard"
+FRAME_GAP_POLICIES = ("mark", "discard")
+ON_INTERRUPT = ("discard", "save")
 TELEOPS = ("", "scripted", "keyboard")
 VIDEO_CODECS = ("", "libsvtav1", "h264", "hevc", "libaom-av1", "auto")
 CLOUD_URL = re.compile(r"^[a-z][a-z0-9+.-]*://.+")
@@ -36,7 +41,22 @@ def apply_data_store_defaults(config: joshua_pb2.SystemConfig) -> None:
     if store.upload_retries == 0:
         store.upload_retries = DEFAULT_UPLOAD_RETRIES
     if not store.repo_id and store.format == DataStoreConfig.LEROBOT:
-        store.repo_id = f"local/{(store.base_path.rstrip('/').rsplit('/', 1)[-1] or 'dataset')}"
+        store.repo_id = f"local/{dataset_name(store)}"
+    if store.storage.type == DataStoreConfig.Storage.CLOUD and store.storage.url.endswith("/"):
+        # a bucket/prefix ending in "/" holds many datasets: each gets a folder named after its own
+        # name, so two datasets recorded with the same storage settings never share one remote prefix
+        store.storage.url += dataset_name(store)
+    if not store.frame_gap_policy:
+        store.frame_gap_policy = DEFAULT_FRAME_GAP_POLICY
+    if not store.on_interrupt:
+        store.on_interrupt = DEFAULT_ON_INTERRUPT
+    if store.reset_service and store.reset_timeout_s == 0:
+        store.reset_timeout_s = DEFAULT_RESET_TIMEOUT_S
+
+
+def dataset_name(store: joshua_pb2.DataStoreConfig) -> str:
+    """A dataset's name: the last folder of its base_path (what the default repo_id and remote prefix use)."""
+    return store.base_path.rstrip("/").rsplit("/", 1)[-1] or "dataset"
 
 
 def _require(ok: bool, message: str) -> None:
@@ -63,7 +83,7 @@ def validate_data_store(config: joshua_pb2.SystemConfig) -> None:
             store.repo_id.count("/") == 1 and all(store.repo_id.split("/")),
             f"{p}.repo_id {store.repo_id!r}: expected 'owner/name' (LeRobot's repo id)",
         )
-    for name in ("episode_time_s", "reset_time_s", "max_input_age_ms"):
+    for name in ("episode_time_s", "reset_time_s", "max_input_age_ms", "max_frame_gap_s", "reset_timeout_s"):
         value = getattr(store, name)
         _require(math.isfinite(value) and value >= 0, f"{p}.{name} = {value}: must be a finite number >= 0")
     _require(store.teleop in TELEOPS, f"{p}.teleop {store.teleop!r} is not supported; allowed: {', '.join(repr(t) for t in TELEOPS)}")
@@ -72,6 +92,21 @@ def validate_data_store(config: joshua_pb2.SystemConfig) -> None:
         f"{p}.video_codec {store.video_codec!r} is not supported; allowed: {', '.join(repr(c) for c in VIDEO_CODECS)}",
     )
     _require(store.control_topic.startswith("/"), f"{p}.control_topic {store.control_topic!r} must be an absolute topic name")
+    _require(
+        store.frame_gap_policy in FRAME_GAP_POLICIES,
+        f"{p}.frame_gap_policy {store.frame_gap_policy!r} is not supported; allowed: {', '.join(repr(v) for v in FRAME_GAP_POLICIES)}",
+    )
+    _require(
+        store.on_interrupt in ON_INTERRUPT,
+        f"{p}.on_interrupt {store.on_interrupt!r} is not supported; allowed: {', '.join(repr(v) for v in ON_INTERRUPT)}",
+    )
+    for name in ("episode_info_topic", "reset_service"):
+        value = getattr(store, name)
+        _require(not value or value.startswith("/"), f"{p}.{name} {value!r} must be an absolute ROS name (or '' for off)")
+    _require(
+        not store.discard_failed or bool(store.episode_info_topic),
+        f"{p}.discard_failed needs {p}.episode_info_topic: success comes from the robot's episode info",
+    )
     if store.storage.type == DataStoreConfig.Storage.CLOUD:
         _require(
             bool(CLOUD_URL.match(store.storage.url)),

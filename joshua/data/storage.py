@@ -19,8 +19,10 @@ import logging
 import os
 import queue
 import shutil
+import socket
 import threading
 import time
+import uuid
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any, TypeVar
@@ -34,6 +36,7 @@ T = TypeVar("T")
 JOSHUA_DIR = ".joshua"  # our bookkeeping inside a dataset root (journal, upload manifest)
 COMPLETE_DIR = f"{JOSHUA_DIR}/complete"
 MANIFEST = f"{JOSHUA_DIR}/uploaded.json"
+IDENTITY = f"{JOSHUA_DIR}/dataset.json"  # locally and at the remote prefix: which dataset this is
 MIN_FREE_BYTES = 256 * 1024 * 1024
 _ATOMIC_PUT_PROTOCOLS = {"s3", "s3a", "gs", "gcs", "abfs", "az", "adl", "memory"}
 
@@ -76,6 +79,62 @@ def atomic_write_bytes(path: str | Path, data: bytes) -> Path:
 
 def atomic_write_json(path: str | Path, data: Any) -> Path:
     return atomic_write_bytes(path, (json.dumps(data, indent=2, sort_keys=True) + "\n").encode())
+
+
+def atomic_copy(src: str | Path, dst: str | Path) -> Path:
+    """Copy `src` over `dst` so that `dst` is either its old content or all of `src`."""
+    dst = Path(dst)
+    dst.parent.mkdir(parents=True, exist_ok=True)
+    tmp = dst.with_name(f".{dst.name}.tmp")
+    shutil.copyfile(src, tmp)
+    fsync_path(tmp)
+    os.replace(tmp, dst)
+    fsync_path(dst.parent)
+    return dst
+
+
+# ---------------------------------------------------------------------------------------------
+# Dataset identity
+# ---------------------------------------------------------------------------------------------
+
+
+def load_identity(root: str | Path) -> dict | None:
+    path = Path(root) / IDENTITY
+    if not path.is_file():
+        return None
+    try:
+        return json.loads(path.read_text())
+    except json.JSONDecodeError as err:
+        raise StorageError(f"{path} is damaged ({err}); it names the dataset, restore it from the remote copy") from err
+
+
+def ensure_identity(root: str | Path, name: str, fmt: str, repo_id: str = "") -> dict:
+    """The dataset's identity (a random id, its name and format), made once, when it is first opened.
+
+    It is what ties a local dataset to its remote copy: the uploader writes it to the remote first and
+    refuses a remote prefix that holds another dataset's."""
+    found = load_identity(root)
+    if found is not None:
+        return found
+    identity = {
+        "dataset_id": uuid.uuid4().hex,
+        "name": name,
+        "format": fmt,
+        "repo_id": repo_id,
+        "created_at": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+        "created_on": socket.gethostname(),
+        "local_path": str(Path(root).resolve()),
+    }
+    atomic_write_json(Path(root) / IDENTITY, identity)
+    return identity
+
+
+def describe_identity(identity: dict) -> str:
+    extra = f", repo_id {identity['repo_id']}" if identity.get("repo_id") else ""
+    return (
+        f"{identity.get('name', '?')!r} (id {identity.get('dataset_id', '?')}{extra}, {identity.get('format', '?')}, "
+        f"created {identity.get('created_at', '?')} on {identity.get('created_on', '?')} in {identity.get('local_path', '?')})"
+    )
 
 
 def check_writable(path: str | Path, min_free_bytes: int = MIN_FREE_BYTES) -> Path:
@@ -219,6 +278,52 @@ class RemoteStore:
         data = self._retry(lambda: self.fs.cat_file(self._remote(marker_name(index))), f"read marker {index}")
         return json.loads(data)
 
+    def read_identity(self) -> dict | None:
+        """The identity stored at this prefix; None when there is none."""
+
+        def read() -> bytes | None:
+            try:
+                return self.fs.cat_file(self._remote(IDENTITY))
+            except FileNotFoundError:
+                return None
+
+        data = self._retry(read, "read the dataset identity")
+        if data is None:
+            return None
+        try:
+            return json.loads(data)
+        except json.JSONDecodeError:
+            return {"dataset_id": "?", "name": f"(unreadable {IDENTITY})"}
+
+    def has_files(self) -> bool:
+        def listing() -> bool:
+            try:
+                return bool(self.fs.ls(self.path, detail=False, refresh=True))
+            except FileNotFoundError:
+                return False
+
+        return self._retry(listing, "list the remote prefix")
+
+    def claim(self, identity: dict) -> None:
+        """Make this prefix `identity`'s: write it where nothing is, accept it where it is already,
+        and refuse (StorageError naming both datasets) a prefix that holds anything else."""
+        found = self.read_identity()
+        if found is None:
+            if self.has_files():
+                raise StorageError(
+                    f"data_store.storage.url {self.url} already holds files but no {IDENTITY}: it is not the "
+                    f"remote copy of dataset {describe_identity(identity)}; refusing to upload into it. "
+                    "Choose another storage.url (a url ending in '/' gets the dataset's name appended)"
+                )
+            self.put_bytes(IDENTITY, (json.dumps(identity, indent=2, sort_keys=True) + "\n").encode())
+            return
+        if found.get("dataset_id") != identity["dataset_id"]:
+            raise StorageError(
+                f"data_store.storage.url {self.url} holds another dataset, {describe_identity(found)}; "
+                f"this one is {describe_identity(identity)}. Refusing to upload: the two would mix. "
+                "Choose another storage.url (a url ending in '/' gets the dataset's name appended)"
+            )
+
     def download(self, local_root: str | Path) -> None:
         """Copy the whole remote dataset into `local_root` (to resume recording elsewhere)."""
         self._retry(lambda: self.fs.get(self.path + "/", str(local_root) + "/", recursive=True), "download")
@@ -247,9 +352,12 @@ class Uploader:
         order: Callable[[list[str]], list[str]] = sorted,
         exclude: Callable[[str], bool] | None = None,
         mutable: Callable[[str], bool] | None = None,
+        identity: dict | None = None,
     ):
         self.local_root = Path(local_root)
         self.store = store
+        self.identity = identity  # default: the local dataset's own (read when the first upload starts)
+        self._claimed = False
         self.order = order
         self.exclude = exclude or (lambda rel: False)
         self.mutable = mutable or (lambda rel: False)
@@ -292,7 +400,22 @@ class Uploader:
                 out[rel] = [st.st_size, st.st_mtime_ns]
         return out
 
+    def pending(self, episodes: list[int]) -> list[int]:
+        """Those of `episodes` (completed locally) whose upload has not completed."""
+        return sorted(set(episodes) - set(self._load_manifest()["episodes"]))
+
     # -- work ---------------------------------------------------------------------------------
+
+    def claim(self) -> None:
+        """Check (once) that the remote prefix is this dataset's own, and mark it so; StorageError if not."""
+        if self._claimed:
+            return
+        if self.identity is None:
+            self.identity = load_identity(self.local_root)
+        if self.identity is None:
+            raise StorageError(f"{self.local_root} has no {IDENTITY}: open it with its writer before uploading")
+        self.store.claim(self.identity)
+        self._claimed = True
 
     def upload_now(self, episodes: list[int]) -> None:
         """Upload every changed file, then a marker for each of `episodes` (blocking).
@@ -301,6 +424,7 @@ class Uploader:
         listed and the mutable ones (metadata rewritten by later episodes) are read into memory,
         so what goes up is one consistent snapshot even while the next episode is saved.
         """
+        self.claim()
         manifest = self._load_manifest()
         with self.lock:
             current = self._local_files()

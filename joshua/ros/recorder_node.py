@@ -7,9 +7,16 @@ Interface (node name `recorder`):
               (sensor_msgs/JointState → observation.state), robot.command_topic
               (std_msgs/Float64MultiArray → action), /task_description (std_msgs/String, optional),
               data_store.control_topic (std_msgs/String: start | save | discard | rerecord | stop)
+              data_store.episode_info_topic (std_msgs/String, a JSON object from the robot/sim, optional:
+              stored with the episode; "state": success | timeout | failure ends it)
   services    /recorder/start, /recorder/save, /recorder/discard, /recorder/rerecord, /recorder/stop
               (std_srvs/Trigger)
+  calls       data_store.reset_service (std_srvs/Trigger, optional) before each episode starts
   publishes   /recorder/status (std_msgs/String, JSON: state, episode, frames, elapsed_s, dropped, saved)
+
+SIGINT and SIGTERM are handled explicitly (also when the process started with SIGINT ignored, as
+from a non-interactive shell): the open episode is saved or discarded per data_store.on_interrupt,
+then the recorder exits; a second signal exits at once (the dataset stays valid: saves are atomic).
 
 Sampling is sample-and-hold: each tick takes the newest message of every input. A tick whose
 camera or joint state is older than data_store.max_input_age_ms (or missing), or that the clock
@@ -20,6 +27,7 @@ from __future__ import annotations
 
 import json
 import logging
+import os
 import signal
 import threading
 import time
@@ -27,7 +35,7 @@ import time
 import numpy as np
 
 from joshua.data.episodes import Frame
-from joshua.data.recorder import Command, ProgressLine, RecordingSession, SessionStats, State
+from joshua.data.recorder import Command, ProgressLine, RecordingSession, ResetError, SessionStats, State
 from joshua.proto import joshua_pb2
 from joshua.ros import transport
 from joshua.ros.sim_process import SimProcess
@@ -78,6 +86,9 @@ class RecorderNode:
         self.node.create_subscription(Float64MultiArray, config.robot.command_topic, lambda m: self._store("command", m), reliable)
         self.node.create_subscription(String, TASK_TOPIC, self._on_task, reliable)
         self.node.create_subscription(String, self.store.control_topic, self._on_control, reliable)
+        if self.store.episode_info_topic:
+            self.node.create_subscription(String, self.store.episode_info_topic, self._on_episode_info, reliable)
+        self._reset_client = self.node.create_client(Trigger, self.store.reset_service) if self.store.reset_service else None
         for command in Command:
             self.node.create_service(Trigger, f"/{node_name}/{command.value}", lambda req, resp, c=command: self._on_service(c, resp))
         self._status_pub = self.node.create_publisher(String, f"/{node_name}/status", reliable)
@@ -102,6 +113,38 @@ class RecorderNode:
             return
         log.info("control %r: %s", msg.data, answer)
         self._publish_status()
+
+    def _on_episode_info(self, msg) -> None:
+        try:
+            info = json.loads(msg.data)
+        except json.JSONDecodeError as err:
+            log.warning("%s: not JSON (%s): %r", self.store.episode_info_topic, err, msg.data[:200])
+            return
+        if not isinstance(info, dict):
+            log.warning("%s: expected a JSON object, got %r", self.store.episode_info_topic, msg.data[:200])
+            return
+        if self.session.report_episode_info(info):
+            self._publish_status()
+
+    def reset_robot(self) -> None:
+        """Call data_store.reset_service and wait for its answer (from the writer thread: the executor
+        thread must stay free to deliver the response). ResetError names the service and what failed."""
+        from std_srvs.srv import Trigger
+
+        name, timeout = self.store.reset_service, self.store.reset_timeout_s or 10.0
+        where = f"ai.data_store.reset_service {name!r}"
+        if not self._reset_client.wait_for_service(timeout_sec=timeout):
+            raise ResetError(f"{where}: no such service after {timeout:g} s (is the robot/simulator offering episode resets?)")
+        done = threading.Event()
+        future = self._reset_client.call_async(Trigger.Request())
+        future.add_done_callback(lambda _f: done.set())
+        if not done.wait(timeout):
+            future.cancel()
+            raise ResetError(f"{where}: no answer within reset_timeout_s = {timeout:g} s")
+        result = future.result()
+        if not result.success:
+            raise ResetError(f"{where} refused the reset: {result.message or '(no message)'}")
+        log.info("robot reset for the next episode: %s", result.message or "ok")
 
     def _on_service(self, command: Command, response):
         response.message = self.session.command(command)
@@ -233,10 +276,10 @@ def run_node(config: joshua_pb2.SystemConfig, session: RecordingSession) -> Sess
     spinner = threading.Thread(target=executor.spin, name="joshua-ros", daemon=True)
     spinner.start()
 
-    interrupted = threading.Event()
-    previous = signal.getsignal(signal.SIGTERM) if threading.current_thread() is threading.main_thread() else None
-    if previous is not None:
-        signal.signal(signal.SIGTERM, lambda *_: (interrupted.set(), recorder.stop()))
+    if recorder._reset_client is not None:
+        session.before_start = recorder.reset_robot
+    interrupted = _Interrupted()
+    previous = _install_signal_handlers(interrupted)
     keys = TerminalKeys([teleop.handle_key] if teleop is not None and hasattr(teleop, "handle_key") else [])
     keys.add_handler(lambda key: _control_key(session, key))
     log.info(
@@ -258,16 +301,16 @@ def run_node(config: joshua_pb2.SystemConfig, session: RecordingSession) -> Sess
             deadline = time.monotonic() + config.run.duration_s if config.run.duration_s else float("inf")
             while not session.done.is_set() and not interrupted.is_set() and time.monotonic() < deadline:
                 session.done.wait(0.1)
-            if time.monotonic() >= deadline and session.state == State.RECORDING:
+            if interrupted.is_set():
+                log.info("%s: %s (data_store.on_interrupt = %s)", interrupted.name, session.interrupt(), config.ai.data_store.on_interrupt)
+            elif time.monotonic() >= deadline and session.state == State.RECORDING:
                 session.command(Command.SAVE)  # a timed run keeps its last episode
-    except KeyboardInterrupt:
-        log.info("interrupted: the open episode (if any) is not saved")
     finally:
         recorder.stop()
         clock.join(5)
         stats = session.close()
-        if previous is not None:
-            signal.signal(signal.SIGTERM, previous)
+        for signum, handler in previous.items():
+            signal.signal(signum, handler)
         executor.shutdown(timeout_sec=2)
         spinner.join(2)
         if sim is not None:
@@ -278,6 +321,31 @@ def run_node(config: joshua_pb2.SystemConfig, session: RecordingSession) -> Sess
         if started_rclpy and rclpy.ok():
             rclpy.shutdown()
     return stats
+
+
+class _Interrupted(threading.Event):
+    name = ""
+
+
+def _install_signal_handlers(interrupted: _Interrupted) -> dict[int, object]:
+    """SIGINT and SIGTERM set `interrupted` (the run loop then saves or discards the open episode and
+    exits). Installed explicitly: Python installs no SIGINT handler when SIGINT is ignored at start,
+    and a recorder started so would otherwise never stop. A second signal exits at once."""
+    if threading.current_thread() is not threading.main_thread():
+        return {}
+    previous = {}
+
+    def handler(signum, _frame):
+        if interrupted.is_set():
+            log.warning("second %s: exiting now", signal.Signals(signum).name)
+            os._exit(128 + signum)
+        interrupted.name = signal.Signals(signum).name
+        interrupted.set()
+
+    for signum in (signal.SIGINT, signal.SIGTERM):
+        previous[signum] = signal.getsignal(signum)
+        signal.signal(signum, handler)
+    return previous
 
 
 def _control_key(session: RecordingSession, key: str) -> bool:

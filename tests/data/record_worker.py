@@ -1,7 +1,6 @@
 """Subprocess side of the crash tests: record (or upload) until the test SIGKILLs this process.
 
     python -m tests.data.record_worker session FORMAT ROOT --frames K --fps F [--episodes N]
-    python -m tests.data.record_worker crash-in-save ROOT
     python -m tests.data.record_worker upload ROOT URL ENDPOINT
 
 Every completed step is printed (flushed) so the test knows what must survive the kill.
@@ -11,8 +10,6 @@ from __future__ import annotations
 
 import argparse
 import logging
-import os
-import signal
 import sys
 import time
 
@@ -51,25 +48,6 @@ def run_session(fmt: str, root: str, frames: int, fps: float, episodes: int) -> 
     say("done")
 
 
-def crash_in_save(root: str) -> None:
-    """Episode 0 saved normally; episode 1 killed after LeRobot wrote its files, before our commit."""
-    spec = schema(height=48, width=64)
-    writer = make_writer(root, spec, store_config("LEROBOT", repo_id="test/crash", video_codec="h264"))
-    writer.open()
-    for index in range(2):
-        writer.begin_episode()
-        for i in range(6):
-            writer.add_frame(frame(index, i, spec, smooth=True))
-        if index == 0:
-            writer.end_episode()
-            say("saved 0")
-    writer._journal_begin(1)
-    writer.dataset.save_episode()
-    writer.dataset.finalize()
-    say("killing")
-    os.kill(os.getpid(), signal.SIGKILL)
-
-
 def upload(root: str, url: str, endpoint: str) -> None:
     logging.basicConfig(level=logging.DEBUG, stream=sys.stdout, format="%(name)s %(message)s")
     for noisy in ("botocore", "s3fs", "fsspec", "urllib3", "aiobotocore", "asyncio"):
@@ -99,8 +77,6 @@ def main() -> None:
     s.add_argument("--frames", type=int, default=10)
     s.add_argument("--fps", type=float, default=30.0)
     s.add_argument("--episodes", type=int, default=0)
-    c = sub.add_parser("crash-in-save")
-    c.add_argument("root")
     u = sub.add_parser("upload")
     u.add_argument("root")
     u.add_argument("url")
@@ -108,8 +84,6 @@ def main() -> None:
     args = parser.parse_args()
     if args.mode == "session":
         run_session(args.format, args.root, args.frames, args.fps, args.episodes)
-    elif args.mode == "crash-in-save":
-        crash_in_save(args.root)
     else:
         upload(args.root, args.url, args.endpoint)
 

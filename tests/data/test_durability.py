@@ -5,6 +5,7 @@ Unwritable paths are refused at start."""
 from __future__ import annotations
 
 import random
+import shutil
 import signal
 import subprocess
 import sys
@@ -80,21 +81,90 @@ def test_sigkill_at_a_random_frame_loses_only_the_open_episode(tmp_path, fmt):
         _ = ds[len(ds) - 1]["observation.images.front"]  # video of the resumed episode decodes
 
 
-def test_sigkill_inside_a_lerobot_save_rolls_back_to_the_last_complete_episode(tmp_path):
+def _stock_load(root, expect_episodes: int, lengths: list[int], spec):
+    """Open `root` with stock LeRobot only (no recovery of ours first) and check its last frame."""
+    from lerobot.datasets import LeRobotDataset, LeRobotDatasetMetadata
+
+    meta = LeRobotDatasetMetadata("test/crash", root=root)
+    assert meta.total_episodes == expect_episodes
+    ds = LeRobotDataset("test/crash", root=root, video_backend="pyav")
+    assert ds.num_episodes == expect_episodes and len(ds) == sum(lengths[:expect_episodes])
+    last = ds[len(ds) - 1]
+    np.testing.assert_allclose(
+        last["observation.state"].numpy(), frame(expect_episodes - 1, lengths[expect_episodes - 1] - 1, spec, True).state
+    )
+    assert last["observation.images.front"].shape == (3, spec.cameras[0].height, spec.cameras[0].width)
+    return ds
+
+
+def test_a_kill_at_any_step_of_a_lerobot_save_leaves_a_dataset_stock_lerobot_loads(tmp_path, monkeypatch):
+    """The dataset is copied at every step of publishing a save (what a SIGKILL there leaves, and what
+    a copy taken right then holds): stock LeRobot loads each copy with exactly the committed episodes,
+    and `repair` makes each one clean."""
+    from joshua.data.repair import repair, verify
+    from joshua.data.writers import lerobot as lerobot_writer
+
+    spec = schema(height=48, width=64)
+    root = tmp_path / "ds"
+    config = store_config("LEROBOT", repo_id="test/crash", video_codec="h264")
+    writer = make_writer(root, spec, config)
+    writer.open()
+    lengths = [5, 7]  # episode 1 has a new task: tasks.parquet is replaced too
+    writer.begin_episode()
+    for i in range(lengths[0]):
+        writer.add_frame(frame(0, i, spec, smooth=True))
+    writer.end_episode()
+    snapshots: list[tuple[str, Path]] = []
+
+    def snapshot(dataset_root: Path, step: str) -> None:
+        copy = tmp_path / f"at_{len(snapshots):02d}"
+        shutil.copytree(dataset_root, copy)
+        snapshots.append((step, copy))
+
+    monkeypatch.setattr(lerobot_writer, "PUBLISH_HOOK", snapshot)
+    writer.begin_episode()
+    for i in range(lengths[1]):
+        writer.add_frame(frame(1, i, spec, smooth=True))
+    writer.end_episode()
+    writer.close()
+    steps = [step for step, _ in snapshots]
+    assert steps[0] == "journal" and steps[-1] == "cleanup"
+    for wanted in ("meta/info.json", "meta/stats.json", "meta/tasks.parquet"):
+        assert wanted in steps
+    assert sum(step.startswith("videos/") for step in steps) == 2 and any(step.startswith("data/") for step in steps)
+    commit = steps.index("meta/info.json")
+    for n, (step, copy) in enumerate(snapshots):
+        committed = 2 if n > commit else 1  # the hook runs before its step: info.json's rename is the commit
+        _stock_load(copy, committed, lengths, spec)
+        report = repair(copy)
+        assert report.ok and report.episodes == committed, (step, report)
+        assert verify(copy).ok
+        _stock_load(copy, committed, lengths, spec)
+    _stock_load(root, 2, lengths, spec)
+
+
+@pytest.mark.slow
+def test_sigkill_at_many_moments_of_back_to_back_saves_stock_lerobot_loads_every_time(tmp_path):
+    """Real SIGKILLs at random moments while 0.13 s episodes are saved back to back (most of the time
+    is spent saving): after every kill stock LeRobot opens the dataset as it is, with every reported
+    episode, before our recorder ever touches it again."""
     from lerobot.datasets import LeRobotDataset
 
+    from joshua.data.repair import verify
+
     root = tmp_path / "ds"
-    proc = start_worker("crash-in-save", str(root))
-    out, _ = proc.communicate(timeout=120)
-    assert "saved 0" in out and "killing" in out and proc.returncode == -signal.SIGKILL
-    assert (root / ".joshua" / "journal").is_dir()  # the kill landed between LeRobot's save and our commit
-    writer = make_writer(root, schema(height=48, width=64), store_config("LEROBOT", repo_id="test/crash", video_codec="h264"))
-    assert writer.open() == 1  # episode 1 rolled back
-    writer.close()
-    ds = LeRobotDataset("test/crash", root=root)
-    assert ds.num_episodes == 1 and len(ds) == 6
-    assert not list(root.glob("data/chunk-000/file-001.parquet"))
-    np.testing.assert_allclose(ds[5]["observation.state"].numpy(), frame(0, 5, schema(48, 64), True).state)
+    rng = random.Random(30)
+    fps, frames = 30.0, 4
+    reported: list[int] = []
+    for _attempt in range(5):
+        proc = start_worker("session", "LEROBOT", str(root), "--frames", str(frames), "--fps", str(fps))
+        reported += kill_after_saves(proc, saves=1, extra_s=rng.uniform(0.0, 0.6))
+        ds = LeRobotDataset("test/crash", root=root, video_backend="pyav")
+        assert max(reported) + 1 <= ds.num_episodes <= max(reported) + 2  # + the one committed just before the kill
+        assert len(ds) == sum(int(n) for n in ds.meta.episodes["length"])
+        _ = ds[len(ds) - 1]["observation.images.front"]
+        problems = verify(root, load=False).problems
+        assert all("interrupted save" in p or "scratch" in p or "not committed" in p or "refers to" in p for p in problems), problems
 
 
 def test_unwritable_base_path_fails_at_start_with_the_path(tmp_path):

@@ -43,3 +43,9 @@ def make_writer(root: str | Path, schema: DatasetSchema, config: joshua_pb2.Data
 def read_episodes(root: str | Path, fmt: int) -> list[Episode]:
     """Every completed episode of the dataset at `root`, decoded (tests, inspection, conversion)."""
     return writer_class(fmt).read_episodes(root)
+
+
+def read_episode_meta(root: str | Path, fmt: int) -> list[dict]:
+    """Per completed episode: index, length, max_frame_gap_s, frame_gap_exceeded, info (the robot's
+    last episode info), success (info's, or None) and metadata (the DataStore metadata block)."""
+    return writer_class(fmt).read_episode_meta(root)

@@ -39,11 +39,12 @@ from joshua.data.episodes import (
     Episode,
     EpisodeBuffer,
     EpisodeInfo,
+    EpisodeMeta,
     EpisodeWriter,
     Frame,
     StorageError,
 )
-from joshua.data.storage import atomic_write_json, fsync_path, fsync_tree
+from joshua.data.storage import JOSHUA_DIR, atomic_write_json, ensure_identity, fsync_path, fsync_tree
 
 log = logging.getLogger(__name__)
 
@@ -131,7 +132,7 @@ class FileEpisodeWriter(EpisodeWriter):
                     f"but this robot gives {self.schema.to_dict()}; record into a new base_path"
                 )
         else:
-            if self.root.exists() and any(p.name not in (STAGING_DIR,) for p in self.root.iterdir()):
+            if self.root.exists() and any(p.name not in (STAGING_DIR, JOSHUA_DIR) for p in self.root.iterdir()):
                 raise StorageError(f"{self.root} exists, is not empty and has no {INFO_FILE}; refusing to write into it")
             atomic_write_json(
                 info_path,
@@ -144,6 +145,7 @@ class FileEpisodeWriter(EpisodeWriter):
                 },
             )
         self._recover()
+        ensure_identity(self.root, self.root.name, self.format_name)
         self._completed = self.completed_indices(self.root)
         self._pool = ThreadPoolExecutor(max_workers=max(2, len(self.schema.cameras)), thread_name_prefix="png")
         return self.next_index
@@ -247,9 +249,10 @@ class FileEpisodeWriter(EpisodeWriter):
                     row[key] = {"bytes": result, "path": None}
             self._write_row(self._table, row)
 
-    def end_episode(self) -> EpisodeInfo:
+    def end_episode(self, meta: EpisodeMeta | None = None) -> EpisodeInfo:
         if self.buffer is None or self._staging is None:
             raise RuntimeError("end_episode without an open episode")
+        meta = meta or EpisodeMeta(max_frame_gap_s=self.buffer.max_frame_gap())
         start = time.perf_counter()
         index, buffer = self.buffer.episode_index, self.buffer
         try:
@@ -266,6 +269,11 @@ class FileEpisodeWriter(EpisodeWriter):
                     "tasks": buffer.tasks,
                     "files": files,
                     "saved_at": time.time(),
+                    "max_frame_gap_s": meta.max_frame_gap_s,
+                    "frame_gap_exceeded": meta.frame_gap_exceeded,
+                    "info": meta.info,
+                    "success": meta.success,
+                    "metadata": dict(self.config.metadata),
                 },
             )
         except OSError as err:
@@ -277,7 +285,9 @@ class FileEpisodeWriter(EpisodeWriter):
         self.buffer, self._staging = None, None
         self._completed.append(index)
         shutil.rmtree(self.root / STAGING_DIR, ignore_errors=True)
-        return EpisodeInfo(index, len(buffer), tuple(buffer.tasks), tuple(files + [self.marker_rel(index)]), time.perf_counter() - start)
+        return EpisodeInfo(
+            index, len(buffer), tuple(buffer.tasks), tuple(files + [self.marker_rel(index)]), time.perf_counter() - start, meta
+        )
 
     def _move_into_place(self, index: int) -> list[str]:
         assert self._staging is not None
@@ -348,6 +358,26 @@ class FileEpisodeWriter(EpisodeWriter):
                     action=np.stack([r["action"] for r in rows]).astype(np.float32),
                     timestamp=np.array([r["timestamp"] for r in rows], dtype=np.float64),
                     task=[r["task"] for r in rows],
+                    capture_time=np.array([r["stamp"] for r in rows], dtype=np.float64),
                 )
             )
         return episodes
+
+    @classmethod
+    def read_episode_meta(cls, root: str | Path) -> list[dict[str, Any]]:
+        """Per episode: index, length, max_frame_gap_s, frame_gap_exceeded, info, success, metadata."""
+        out = []
+        for index in cls.completed_indices(root):
+            marker = json.loads((Path(root) / cls.marker_rel(index)).read_text())
+            out.append(
+                {
+                    "index": index,
+                    "length": marker["length"],
+                    "max_frame_gap_s": marker.get("max_frame_gap_s"),
+                    "frame_gap_exceeded": marker.get("frame_gap_exceeded"),
+                    "info": marker.get("info", {}),
+                    "success": marker.get("success"),
+                    "metadata": marker.get("metadata", {}),
+                }
+            )
+        return out
