@@ -5,6 +5,7 @@ Each is a real `ModelBase` a config can name by class path (`ai.model.target:
 broken model would. `custom_params` picks the misbehaviour:
 
 * `BadOutputModel`, `output`: what forward returns (see OUTPUTS), every cycle.
+* `SaturatedModel`, `magnitude`: every joint to ±magnitude, alternating: a saturated policy.
 * `SlowModel`, `seconds`: sleeps that long, then returns RandomNoise-like actions.
 * `HangingModel`, `after`: the first `after` calls are fine, the next blocks until the process ends.
 * `CrashModel`: raises a BaseException subclass, which no `except Exception` in a model wrapper
@@ -63,6 +64,17 @@ class _Base(ModelBase):
 class BadOutputModel(_Base):
     def inference(self, processed_input):
         return outputs(self.config.action_dim)[str(_params(self).get("output", "string"))]
+
+
+class SaturatedModel(_Base):
+    """A saturated policy: every joint to ±`magnitude` (beyond any limit), alternating each call."""
+
+    calls = 0
+
+    def inference(self, processed_input):
+        self.calls += 1
+        sign = 1.0 if self.calls % 2 else -1.0
+        return {"actions": np.full(self.config.action_dim, sign * float(_params(self).get("magnitude", 10.0)))}
 
 
 class SlowModel(_Base):
