@@ -12,6 +12,7 @@ seed: 0
 trigger: TIMER
 control_rate_hz: 30.0     # the node publishes one queued action per cycle, refilling from each chunk
 max_input_age_ms: 500.0
+max_chunk_age_ms: 3500.0   # one 100-action ACT chunk at 30 Hz (3.3 s) runs open loop, as ACT is trained to; lower re-plans sooner
 enable_control: false     # careful default: compute and log; set true to move the robot
 input_topics:
   - {name: /joint_states, msg_type: sensor_msgs/JointState, required: true}

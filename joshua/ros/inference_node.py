@@ -76,6 +76,9 @@ DEFAULT_NODE_NAME = "joshua_inference"
 LATENCY_WINDOW = 100_000  # cycles kept for the summary's percentiles
 DIAGNOSTICS_WINDOW = 1_000  # cycles the 1 Hz diagnostics percentiles cover
 WATCHDOG_PERIOD_S = 0.05  # how often the hung-model watchdog looks at the call in flight
+# The first model call also pays for lazy initialisation (weights to the device, CUDA graph capture,
+# kernel autotuning), so its deadline is this many times model_deadline_ms.
+FIRST_CALL_DEADLINE_FACTOR = 10.0
 
 try:  # the node class needs rclpy; the module stays importable (docs, type checks) without it
     from rclpy.node import Node as _Node
@@ -223,6 +226,7 @@ class InferenceNode(_Node):
         self._chunk_time = 0.0  # node-clock time of the observation the queued chunk came from
         self._call_started: float | None = None  # monotonic start of the model call in flight
         self._call_hung = False  # the call in flight passed the deadline (counted once)
+        self._calls_returned = 0  # model calls that came back (the first one gets a longer deadline)
         self._queue_lock = threading.Lock()
         self._stop = threading.Event()
         self.done = threading.Event()  # set when max_cycles is reached or the node stops
@@ -463,7 +467,7 @@ class InferenceNode(_Node):
                 self._cycle_executor = None
         started = self._call_started
         if started is not None and self.deadline_s and not self._call_hung and (
-            time.monotonic() - started > self.deadline_s
+            time.monotonic() - started > self._call_deadline()
         ):
             self.stats.model_timeouts += 1  # still hung at the end of the run
         if self._state != "error":
@@ -605,16 +609,18 @@ class InferenceNode(_Node):
         try:
             output = run_cycle(self.model, self.action_dim, observation, self.stats, on_error=self._model_error)
         finally:
+            deadline = self._call_deadline()
             started, self._call_started = self._call_started, None
+            self._calls_returned += 1
         if output is None:
             if self.stats.skip_reasons:
                 last = next(reversed(self.stats.skip_reasons))
                 self._problem(last, level="warning")
             return False
-        if self.deadline_s and time.monotonic() - started > self.deadline_s:
+        if deadline and time.monotonic() - started > deadline:
             if not self._call_hung:
                 self.stats.model_timeouts += 1
-            reason = f"model past its deadline (model_deadline_ms {self.deadline_s * 1e3:.0f}): result discarded"
+            reason = f"model past its deadline ({deadline * 1e3:.0f} ms, model_deadline_ms): result discarded"
             self.stats.skip(reason)
             self._halt()
             self._problem(reason, level="error")
@@ -671,15 +677,19 @@ class InferenceNode(_Node):
             return
         self._publish_action(action)
 
+    def _call_deadline(self) -> float:
+        """Seconds the model call in flight may take (0: no deadline)."""
+        return self.deadline_s * (FIRST_CALL_DEADLINE_FACTOR if self._calls_returned == 0 else 1.0)
+
     def _watchdog(self) -> None:
-        """Diagnostics thread: a model call past model_deadline_ms is reported at once, as ERROR."""
-        started = self._call_started
-        if started is None or self._call_hung or time.monotonic() - started <= self.deadline_s:
+        """Diagnostics thread: a model call past its deadline is reported at once, as ERROR."""
+        started, deadline = self._call_started, self._call_deadline()
+        if started is None or self._call_hung or time.monotonic() - started <= deadline:
             return
         self._call_hung = True
         self.stats.model_timeouts += 1
         self._problem(
-            f"model hung: no result within model_deadline_ms {self.deadline_s * 1e3:.0f}; no commands",
+            f"model hung: no result within {deadline * 1e3:.0f} ms (model_deadline_ms); no commands",
             level="error",
         )
 
@@ -776,7 +786,7 @@ class InferenceNode(_Node):
             "stopped": DiagnosticStatus.OK,
         }.get(self._state, DiagnosticStatus.ERROR if self._state == "error" else DiagnosticStatus.WARN)
         started = self._call_started
-        if started is not None and self.deadline_s and time.monotonic() - started > self.deadline_s:
+        if started is not None and self.deadline_s and time.monotonic() - started > self._call_deadline():
             level = DiagnosticStatus.ERROR  # hung right now, whatever the last cycle said
         stats = self.stats
         counters = {
