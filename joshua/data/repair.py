@@ -81,7 +81,7 @@ class _LeRobotState:
     rows: dict[int, dict[str, Any]]  # episode index -> its metadata row (no stats)
     row_files: dict[int, str]  # episode index -> the meta/episodes file holding it
     data_rows: dict[str, set[int]]  # data file -> episode indices it holds
-    unreadable: list[str]  # parquet files that do not open (a kill mid-write)
+    unreadable: list[tuple[str, str]]  # parquet files that do not open (a kill mid-write), with the error
     videos: set[str]
 
 
@@ -100,14 +100,14 @@ def _scan_lerobot(root: Path, info: dict) -> _LeRobotState:
     rows: dict[int, dict[str, Any]] = {}
     row_files: dict[int, str] = {}
     data_rows: dict[str, set[int]] = {}
-    unreadable: list[str] = []
+    unreadable: list[tuple[str, str]] = []
     for path in sorted((root / "meta" / "episodes").glob("*/*.parquet")):
         rel = path.relative_to(root).as_posix()
         try:
             names = [n for n in pq.read_schema(path).names if not n.startswith("stats/")]
             table = pq.read_table(path, columns=names)
         except Exception as err:  # pyarrow raises ArrowInvalid, OSError, ... for a truncated file
-            unreadable.append(f"{rel} ({type(err).__name__})")
+            unreadable.append((rel, type(err).__name__))
             continue
         for row in table.to_pylist():
             rows[int(row["episode_index"])] = row
@@ -117,7 +117,7 @@ def _scan_lerobot(root: Path, info: dict) -> _LeRobotState:
         try:
             column = pq.read_table(path, columns=["episode_index"]).column("episode_index").to_pylist()
         except Exception as err:
-            unreadable.append(f"{rel} ({type(err).__name__})")
+            unreadable.append((rel, type(err).__name__))
             continue
         data_rows[rel] = {int(e) for e in column}
     videos = {p.relative_to(root).as_posix() for p in (root / "videos").glob("*/*/*.mp4")} if (root / "videos").is_dir() else set()
@@ -170,7 +170,7 @@ def _verify_lerobot(root: Path, load: bool) -> Report:
         if path.is_dir() and (path.name.startswith("tmp") or path.name == "images"):
             report.problems.append(f"{path.name}/: scratch of an unsaved episode")
     state = _scan_lerobot(root, info)
-    report.problems += [f"{rel} does not open: written only in part" for rel in state.unreadable]
+    report.problems += [f"{rel} does not open ({why}): written only in part" for rel, why in state.unreadable]
     total = info["total_episodes"]
     n = _complete_prefix(state)
     report.episodes = n
@@ -218,8 +218,7 @@ def _repair_lerobot(root: Path) -> list[str]:
     if info is None:
         raise StorageError(f"{info_path} is {why}: nothing says what the dataset holds, so it cannot be repaired")
     state = _scan_lerobot(root, info)
-    for entry in state.unreadable:
-        rel = entry.split(" (", 1)[0]
+    for rel, _why in state.unreadable:
         (root / rel).unlink()
         actions.append(f"removed {rel} (written only in part)")
     if state.unreadable:

@@ -4,6 +4,7 @@ episode that readers take as complete, and a LeRobot dataset loads from what was
 
 from __future__ import annotations
 
+import json
 import logging
 import signal
 import socket
@@ -184,3 +185,76 @@ def test_killed_upload_never_leaves_an_episode_marked_complete(tmp_path, s3):
     for ep in episodes:
         np.testing.assert_array_equal(ep.images["front"], np.stack([f.images["front"] for f in frames[ep.index]]))
         np.testing.assert_array_equal(ep.action, np.stack([f.action for f in frames[ep.index]]))
+
+
+def test_a_second_dataset_is_refused_at_the_first_ones_prefix_naming_both(tmp_path, s3):
+    """The mixing of two datasets on one prefix: the second is refused before it records anything, the
+    message names both, and the first one's remote copy is untouched."""
+    from joshua.data.storage import StorageError
+
+    spec = schema()
+    url = f"s3://{BUCKET}/shared"
+    first = make_writer(tmp_path / "first", spec, store_config("PARQUET"))
+    record(first, [3, 3], spec)
+    store = RemoteStore(url, s3_options(s3.endpoint), attempts=2, base_delay=0.1)
+    Uploader(first.root, store, order=first.upload_order).upload_now([0, 1])
+    before = store.fs.cat_file(f"{BUCKET}/shared/data/episode_000000.parquet")
+
+    config = store_config("PARQUET")
+    second = make_writer(tmp_path / "second", spec, config)
+    session = RecordingSession(second, config, Uploader(second.root, store, order=second.upload_order))
+    with pytest.raises(StorageError) as refused:
+        session.open()
+    message = str(refused.value)
+    ids = {json.loads((tmp_path / name / ".joshua/dataset.json").read_text())["dataset_id"] for name in ("first", "second")}
+    assert "holds another dataset, 'first'" in message and "this one is 'second'" in message
+    assert all(i in message for i in ids) and url in message
+    assert store.complete_episodes() == [0, 1]
+    assert store.fs.cat_file(f"{BUCKET}/shared/data/episode_000000.parquet") == before
+    second.close()
+
+    # a prefix with files but no identity (not ours) is refused too; the first dataset may come back
+    store.fs.pipe_file(f"{BUCKET}/foreign/readme.txt", b"someone else's")
+    with pytest.raises(StorageError, match="already holds files but no .joshua/dataset.json"):
+        Uploader(first.root, RemoteStore(f"s3://{BUCKET}/foreign", s3_options(s3.endpoint), attempts=1)).claim()
+    Uploader(first.root, store, order=first.upload_order).claim()
+    first.close()
+
+
+def test_episodes_left_unuploaded_are_counted_with_how_to_resume(tmp_path, s3):
+    from joshua.data.recorder import unuploaded_message
+
+    spec = schema()
+    config = store_config("PARQUET")
+    config.storage.type = joshua_pb2.DataStoreConfig.Storage.CLOUD
+    config.storage.url = f"s3://{BUCKET}/later"
+    writer = make_writer(tmp_path / "ds", spec, config)
+    dead = f"http://127.0.0.1:{free_port()}"  # nothing listens: every upload fails
+    uploader = Uploader(writer.root, RemoteStore(config.storage.url, s3_options(dead), attempts=1), order=writer.upload_order)
+    uploader.claim = lambda: None  # the claim needs the endpoint too; this test is about the uploads
+    session = RecordingSession(writer, config, uploader)
+    session.open()
+    for index in range(2):
+        session.command(Command.START)
+        assert session.wait_idle()
+        for i in range(3):
+            assert session.submit_frame(frame(index, i, spec))
+        session.command(Command.SAVE)
+    stats = session.close(timeout=60)
+    assert stats.unuploaded == [0, 1] and stats.summary()["episodes_unuploaded"] == 2
+    system = joshua_pb2.SystemConfig()
+    system.ai.data_store.CopyFrom(config)
+    system.ai.data_store.base_path = str(writer.root)
+    message = unuploaded_message(system, session)
+    assert message.startswith(f"2 of 2 episode(s) are not uploaded to {config.storage.url}")
+    assert "start the same record command again" in message and f"python -m joshua.data upload {writer.root}" in message
+
+    # the CLI named there finishes the job against the live endpoint
+    endpoint = f"--option=client_kwargs.endpoint_url={s3.endpoint}"
+    result = subprocess.run(
+        [sys.executable, "-m", "joshua.data", "upload", str(writer.root), config.storage.url, endpoint,
+         "--option=key=testing", "--option=secret=testing", "--option=client_kwargs.region_name=us-east-1"],
+        cwd=REPO, capture_output=True, text=True, timeout=120,
+    )
+    assert result.returncode == 0, result.stdout + result.stderr
+    assert RemoteStore(config.storage.url, s3_options(s3.endpoint)).complete_episodes() == [0, 1]

@@ -32,7 +32,12 @@ def test_every_data_store_option_composes(option, fmt):
 def test_cloud_option_and_presets(repo_root):
     config = compose_system_config("record", ["data_store=lerobot_s3"])
     assert config.ai.data_store.storage.type == DS.Storage.CLOUD
-    assert config.ai.data_store.storage.url.startswith("s3://")
+    assert config.ai.data_store.storage.url == "s3://joshua-datasets/sim_arm_lerobot"
+    # the remote prefix follows the dataset: another base_path is another prefix
+    other = compose_system_config("record", ["data_store=lerobot_s3", "ai.data_store.base_path=/data/demos_tuesday"])
+    assert other.ai.data_store.storage.url == "s3://joshua-datasets/demos_tuesday"
+    pinned = compose_system_config("record", ["data_store=lerobot_s3", "ai.data_store.storage.url=s3://b/exact"])
+    assert pinned.ai.data_store.storage.url == "s3://b/exact"  # no trailing "/": taken as the dataset's own prefix
     presets = sorted((repo_root / "conf/presets").glob("record_*.pbtxt"))
     assert len(presets) >= 3
     for path in presets:
@@ -53,6 +58,11 @@ def test_cloud_option_and_presets(repo_root):
         (["ai.data_store.storage.url=s3://b/p"], r"storage.type is LOCAL"),
         (["ai.data_store.control_topic=recorder"], r"must be an absolute topic name"),
         (["ai.data_store.episode_time_s=-1"], r"episode_time_s = -1.0: must be a finite number >= 0"),
+        (["ai.data_store.frame_gap_policy=drop"], r"frame_gap_policy 'drop' is not supported; allowed: 'mark', 'discard'"),
+        (["ai.data_store.on_interrupt=ask"], r"on_interrupt 'ask' is not supported; allowed: 'discard', 'save'"),
+        (["ai.data_store.max_frame_gap_s=-0.1"], r"max_frame_gap_s = -0.1: must be a finite number >= 0"),
+        (["ai.data_store.reset_service=sim/reset"], r"reset_service 'sim/reset' must be an absolute ROS name"),
+        (["ai.data_store.discard_failed=true"], r"discard_failed needs ai.data_store.episode_info_topic"),
     ],
 )
 def test_bad_data_store_values_name_the_field(overrides, message):
@@ -61,8 +71,10 @@ def test_bad_data_store_values_name_the_field(overrides, message):
 
 
 def test_unknown_format_and_field_are_caught_with_suggestions():
-    with pytest.raises(ConfigError, match=r"unknown Format value 'PARQET' \(did you mean \"PARQUET\"\?\)"):
+    with pytest.raises(ConfigError, match=r"unknown Format value 'PARQET' \(did you mean \"PARQUET\"\?\)") as err:
         compose_system_config("record", ["ai.data_store.format=PARQET"])
+    assert "allowed: LEROBOT, HUGGINGFACE, PARQUET, CSV, JSONL" in str(err.value)  # "unset" is not a choice
+    assert "FORMAT_UNSPECIFIED" not in str(err.value)
     with pytest.raises(ConfigError, match=r"unknown field 'ai.data_store.fsp'.*did you mean \"fps\""):
         compose_system_config("record", ["+ai.data_store.fsp=30"])
 

@@ -75,13 +75,17 @@ JOURNAL = f"{JOSHUA_DIR}/journal"  # a save being published
 ENCODER_QUEUE_SECONDS = 4.0  # frames buffered per camera before LeRobot's encoder drops one
 
 # A per-frame column, not `observation.*`: LeRobot policies take every `observation.*` feature as an
-# input, and the wall-clock time of a frame must not become one.
+# input, and the wall-clock time of a frame must not become one. Seconds since the episode's first
+# frame was captured (the true time axis beside `timestamp`): relative, because LeRobot hands every
+# float column to torch as float32, which cannot hold epoch seconds to better than a minute; the
+# epoch time of the first frame is the episode's `joshua/capture_start`.
 CAPTURE_TIME = "capture_time"
+COL_CAPTURE_START = "joshua/capture_start"
 COL_MAX_GAP = "joshua/max_frame_gap_s"
 COL_GAP_EXCEEDED = "joshua/frame_gap_exceeded"
 COL_INFO = "joshua/episode_info"
 COL_METADATA = "joshua/metadata"
-EPISODE_COLUMNS = (COL_MAX_GAP, COL_GAP_EXCEEDED, COL_INFO, COL_METADATA)
+EPISODE_COLUMNS = (COL_CAPTURE_START, COL_MAX_GAP, COL_GAP_EXCEEDED, COL_INFO, COL_METADATA)
 
 PUBLISH_HOOK: Callable[[Path, str], None] | None = None  # tests: called before each publishing step
 
@@ -416,7 +420,7 @@ class LeRobotWriter(EpisodeWriter):
         self.buffer.append(frame)
         item: dict[str, Any] = {"observation.state": frame.state, "action": frame.action, "task": frame.task or "default"}
         if self._capture_time:
-            item[CAPTURE_TIME] = np.array([frame.stamp], dtype=np.float64)
+            item[CAPTURE_TIME] = np.array([frame.stamp - self.buffer.stamp[0]], dtype=np.float64)
         for cam in self.schema.cameras:
             item[cam.key] = frame.images[cam.name]
         self.dataset.add_frame(item)
@@ -431,6 +435,7 @@ class LeRobotWriter(EpisodeWriter):
         if not self._columns:
             return {}
         return {
+            COL_CAPTURE_START: float(self.buffer.stamp[0]) if self.buffer is not None and len(self.buffer) else 0.0,
             COL_MAX_GAP: float(meta.max_frame_gap_s),
             COL_GAP_EXCEEDED: bool(meta.frame_gap_exceeded),
             COL_INFO: json.dumps(meta.info, sort_keys=True),
@@ -535,6 +540,7 @@ class LeRobotWriter(EpisodeWriter):
         columns = dataset.hf_dataset.with_format(None)
         episode_of = [int(e) for e in columns["episode_index"]]
         capture = columns[CAPTURE_TIME] if CAPTURE_TIME in info["features"] else None
+        starts = {row["index"]: row.get("capture_start") or 0.0 for row in cls.read_episode_meta(root)}
         episodes = []
         for ep in range(dataset.meta.total_episodes):
             rows = [i for i, e in enumerate(episode_of) if e == ep]
@@ -553,7 +559,9 @@ class LeRobotWriter(EpisodeWriter):
                     action=np.stack([item["action"].numpy() for item in items]).astype(np.float32),
                     timestamp=np.array([float(item["timestamp"]) for item in items]),
                     task=[item["task"] for item in items],
-                    capture_time=None if capture is None else np.array([float(np.ravel(capture[i])[0]) for i in rows]),
+                    capture_time=None
+                    if capture is None
+                    else starts[ep] + np.array([float(np.ravel(capture[i])[0]) for i in rows]),
                 )
             )
         return episodes
@@ -578,6 +586,7 @@ class LeRobotWriter(EpisodeWriter):
                 {
                     "index": index,
                     "length": int(row["length"]),
+                    "capture_start": row.get(COL_CAPTURE_START),
                     "max_frame_gap_s": row.get(COL_MAX_GAP),
                     "frame_gap_exceeded": row.get(COL_GAP_EXCEEDED),
                     "info": info,
