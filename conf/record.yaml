@@ -26,6 +26,7 @@ ai:
     episode_info_topic: ""  # std_msgs/String JSON from the robot/sim, stored per episode; "state": success|timeout|failure ends it
     discard_failed: false   # with episode_info_topic: discard episodes whose last info says "success": false
     reset_service: ""       # std_srvs/Trigger called before each episode (e.g. /sim/reset_episode)
+    reset_timeout_s: 0      # how long the reset may take; 0 = the default (10 s)
 
 run:
   name: record

@@ -196,3 +196,121 @@ def test_keyboard_teleop_moves_one_joint_inside_its_limits(own_domain):
         teleop.node.destroy_node()
     finally:
         rclpy.shutdown()
+
+
+class FakeSim:
+    """The sim side of a scripted expert's episodes: a std_srvs/Trigger reset server and a JSON episode
+    info topic that says "running" and, `episode_s` after each reset, the episode's outcome."""
+
+    def __init__(self, outcomes: list[dict], episode_s: float = 1.0, refuse: bool = False):
+        from rclpy.node import Node
+        from std_msgs.msg import String
+        from std_srvs.srv import Trigger
+
+        self.node = Node("fake_sim")
+        self.outcomes, self.episode_s, self.refuse = outcomes, episode_s, refuse
+        self.resets: list[float] = []  # wall time of each reset
+        self.node.create_service(Trigger, "/sim/reset_episode", self._reset)
+        self.pub = self.node.create_publisher(String, "/sim/episode_info", 10)
+        self.node.create_timer(0.05, self._tick)
+        self._string = String
+
+    def _reset(self, _request, response):
+        if self.refuse:
+            response.success, response.message = False, "arm not homed"
+            return response
+        self.resets.append(time.time())
+        response.success, response.message = True, f"episode {len(self.resets) - 1} seed {100 + len(self.resets) - 1}"
+        return response
+
+    def _tick(self) -> None:
+        if not self.resets:
+            return
+        k = len(self.resets) - 1
+        info = {"episode": k, "seed": 100 + k, "state": "running", "success": None}
+        if time.time() - self.resets[-1] > self.episode_s and k < len(self.outcomes):
+            info.update(self.outcomes[k], time_to_success_s=round(self.episode_s, 2))  # published until the next reset
+        self.pub.publish(self._string(data=json.dumps(info)))
+
+
+def _run_recorder(tmp_path, sim: FakeSim, *overrides: str):
+    from rclpy.executors import SingleThreadedExecutor
+
+    from joshua.ros.recorder_node import run_node
+
+    config = compose_system_config(
+        "record",
+        [
+            "data_store=jsonl",
+            f"ai.data_store.base_path={tmp_path / 'ds'}",
+            "run.with_sim=false",
+            "ai.data_store.teleop=scripted",
+            "ai.data_store.episode_time_s=0",  # episodes end when the sim says so
+            "ai.data_store.reset_time_s=0.2",
+            "ai.data_store.episode_info_topic=/sim/episode_info",
+            "ai.data_store.reset_service=/sim/reset_episode",
+            "ai.data_store.reset_timeout_s=5",
+            *overrides,
+        ],
+    )
+    robot = FakeRobot(config)
+    executor = SingleThreadedExecutor()
+    executor.add_node(robot.node)
+    executor.add_node(sim.node)
+    spinner = threading.Thread(target=executor.spin, daemon=True)
+    spinner.start()
+    session = build_session(config)
+    session.open(start=False)
+    try:
+        result = {}
+        runner = threading.Thread(target=lambda: result.setdefault("stats", run_node(config, session)), daemon=True)
+        runner.start()
+        runner.join(90)
+        assert not runner.is_alive(), f"recorder still running: {session.status()}"
+    finally:
+        executor.shutdown(timeout_sec=2)
+        spinner.join(5)
+        robot.node.destroy_node()
+        sim.node.destroy_node()
+    return config, session, result["stats"]
+
+
+def test_episodes_start_after_the_sims_reset_and_end_when_it_reports_the_outcome(tmp_path, own_domain):
+    import rclpy
+
+    from joshua.data.writers import read_episode_meta
+
+    rclpy.init()
+    try:
+        outcomes = [{"success": True, "state": "success"}, {"success": False, "state": "failure"}, {"success": True, "state": "success"}]
+        sim = FakeSim(outcomes)
+        config, session, stats = _run_recorder(
+            tmp_path, sim, "ai.data_store.num_episodes=2", "ai.data_store.discard_failed=true", "ai.data_store.auto_start=true"
+        )
+    finally:
+        if rclpy.ok():
+            rclpy.shutdown()
+    assert session.fatal is None and not stats.errors
+    assert len(sim.resets) == 3  # one reset before each episode, the discarded failure included
+    assert (stats.episodes_saved, stats.failed_discarded) == (2, 1)
+    rows = read_episode_meta(tmp_path / "ds", config.ai.data_store.format)
+    assert [r["info"]["seed"] for r in rows] == [100, 102] and all(r["success"] is True for r in rows)
+    assert all(r["info"]["state"] == "success" and r["info"]["time_to_success_s"] == 1.0 for r in rows)
+    episodes = read_episodes(tmp_path / "ds", config.ai.data_store.format)
+    for ep, reset in zip(episodes, (sim.resets[0], sim.resets[2]), strict=True):
+        assert ep.capture_time[0] > reset  # no frame of the previous episode leaks into this one
+        assert 0.5 < ep.capture_time[-1] - reset < 3.0  # it ended when the sim said so (1 s), not later
+
+
+def test_a_refused_reset_stops_the_recorder_with_the_service_named(tmp_path, own_domain):
+    import rclpy
+
+    rclpy.init()
+    try:
+        sim = FakeSim([], refuse=True)
+        _config, session, stats = _run_recorder(tmp_path, sim, "ai.data_store.auto_start=true")
+    finally:
+        if rclpy.ok():
+            rclpy.shutdown()
+    assert stats.episodes_saved == 0
+    assert "ai.data_store.reset_service '/sim/reset_episode' refused the reset: arm not homed" in str(session.fatal)
