@@ -23,7 +23,7 @@ from pathlib import Path
 
 from joshua.config import ConfigError
 from joshua.data.episodes import DatasetSchema, EpisodeInfo, EpisodeMeta, EpisodeWriter, Frame, StorageError
-from joshua.data.storage import RemoteStore, Uploader, check_writable, storage_options
+from joshua.data.storage import IdentityConflict, RemoteStore, Uploader, check_writable, storage_options
 from joshua.data.writers import make_writer
 from joshua.proto import joshua_pb2
 
@@ -144,7 +144,12 @@ class RecordingSession:
         """Open the dataset and the writer thread; `start` (default data_store.auto_start) begins episode one."""
         self._episode_index = self.writer.open()
         if self.uploader is not None:
-            self.uploader.claim()  # before anything is recorded: a remote prefix of another dataset is refused
+            try:
+                self.uploader.claim()  # before anything is recorded: a remote prefix of another dataset is refused
+            except IdentityConflict:
+                raise
+            except StorageError as err:  # unreachable now: record locally; the check runs again before each upload
+                log.warning("%s; recording locally, the remote is checked again before uploading", err)
             self.uploader.start()
             if self.writer.num_episodes:
                 self.uploader.submit(list(range(self.writer.num_episodes)))  # finish what a crash left

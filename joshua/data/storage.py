@@ -98,6 +98,10 @@ def atomic_copy(src: str | Path, dst: str | Path) -> Path:
 # ---------------------------------------------------------------------------------------------
 
 
+class IdentityConflict(StorageError):
+    """The remote prefix holds another dataset (or files that are no dataset's of ours)."""
+
+
 def load_identity(root: str | Path) -> dict | None:
     path = Path(root) / IDENTITY
     if not path.is_file():
@@ -310,7 +314,7 @@ class RemoteStore:
         found = self.read_identity()
         if found is None:
             if self.has_files():
-                raise StorageError(
+                raise IdentityConflict(
                     f"data_store.storage.url {self.url} already holds files but no {IDENTITY}: it is not the "
                     f"remote copy of dataset {describe_identity(identity)}; refusing to upload into it. "
                     "Choose another storage.url (a url ending in '/' gets the dataset's name appended)"
@@ -318,7 +322,7 @@ class RemoteStore:
             self.put_bytes(IDENTITY, (json.dumps(identity, indent=2, sort_keys=True) + "\n").encode())
             return
         if found.get("dataset_id") != identity["dataset_id"]:
-            raise StorageError(
+            raise IdentityConflict(
                 f"data_store.storage.url {self.url} holds another dataset, {describe_identity(found)}; "
                 f"this one is {describe_identity(identity)}. Refusing to upload: the two would mix. "
                 "Choose another storage.url (a url ending in '/' gets the dataset's name appended)"
