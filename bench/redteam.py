@@ -684,10 +684,28 @@ def figure_random_noise(seconds: float = 60.0) -> dict:
     for joint in config.robot.joints:
         joint.max_velocity = 1.0
     config.ai.model.control_rate_hz = 30.0
+    config.ai.model.action_dim = DIM
     config.ai.model.random_noise.noise_lower_bound, config.ai.model.random_noise.noise_upper_bound = -3.1416, 3.1416
     out, robot, node = on_node(config, seconds, model=build_model(config.ai.model))
-    return {"commands": out.published, "max_step": out.max_step, "bound": 1.0 / 30.0,
-            "step_limited": out.counters.get("step_limited")}
+    exact = max_step(robot.commands)
+    return {"commands": out.published, "max_step": exact, "bound": 1.0 / 30.0,
+            "within_bound": exact <= 1.0 / 30.0 + 1e-12, "step_limited": out.counters.get("step_limited")}
+
+
+def figure_sim_random_noise(workdir: Path, seconds: float = 60.0) -> dict:
+    """The same against the MuJoCo sim arm through infer.py (conf/presets/sim_random_noise.pbtxt with
+    the noise at ±π and max_velocity 1.0): the node's own max_step over the run, from summary.json."""
+    config = joshua_pb2.SystemConfig()
+    text_format.Parse((REPO / "conf/presets/sim_random_noise.pbtxt").read_text(), config)
+    for joint in config.robot.joints:
+        joint.max_velocity = 1.0
+    config.ai.model.random_noise.noise_lower_bound, config.ai.model.random_noise.noise_upper_bound = -3.1416, 3.1416
+    config.run.duration_s = seconds
+    code, output, summary = infer(config, workdir, timeout=seconds + 120)
+    rate = config.ai.model.control_rate_hz
+    return {"exit_code": code, "commands": summary.get("actions"), "max_step": summary.get("max_step"),
+            "bound": 1.0 / rate, "step_limited": summary.get("step_limited"),
+            "position_clipped": summary.get("position_clipped")}
 
 
 def figure_inputs_stopped() -> dict:
@@ -767,8 +785,10 @@ def markdown(rows: list[dict]) -> str:
     lines = ["| group | case | bad input | outcome | exit | published | max step | ok |",
              "| --- | --- | --- | --- | --- | --- | --- | --- |"]
     for r in rows:
+        outcome = re.sub(r"^config error: (\S+\.pbtxt:\d+:\d+: )?", "", r["outcome"]).replace("|", "/")
+        outcome = outcome if len(outcome) <= 110 else outcome[:109] + "…"
         lines.append(
-            f"| {r['group']} | `{r['case']}` | {r['bad_input']} | {r['outcome'].replace('|', '/')} | "
+            f"| {r['group']} | `{r['case']}` | {r['bad_input']} | {outcome} | "
             f"{_rc(r['exit_code'])} | {_n(r['published'])} | {_n(r['max_step'])} | {'✓' if r['ok'] else '✗'} |"
         )
     return "\n".join(lines)
@@ -776,7 +796,7 @@ def markdown(rows: list[dict]) -> str:
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--only", help="comma-separated groups or case names")
+    parser.add_argument("--only", help="comma-separated groups or case names (`none`: figures only)")
     parser.add_argument("--json", type=Path, help="write the rows here")
     parser.add_argument("--markdown", type=Path, help="write the table as Markdown here")
     parser.add_argument("--figures", action="store_true", help="also measure docs/safety.md's figures")
@@ -796,8 +816,11 @@ def main(argv: list[str] | None = None) -> int:
     print(f"\n{len(rows) - len(failed)}/{len(rows)} cases behaved safely" + (f"; FAILED: {failed}" if failed else ""))
     result = {"rows": rows}
     if args.figures:
+        with tempfile.TemporaryDirectory(prefix="redteam_sim_") as tmp:
+            sim = figure_sim_random_noise(Path(tmp), args.figure_seconds)
         result["figures"] = {
             "random_noise_full_range": figure_random_noise(args.figure_seconds),
+            "sim_random_noise_full_range": sim,
             "inputs_stopped": figure_inputs_stopped(),
             "slow_model_3s_default_deadline": figure_slow_model(),
             "slow_model_3s_no_deadline": figure_slow_model(deadline_ms=0.0),

@@ -42,13 +42,13 @@ class CycleStats:
     # The motion guard (docs/safety.md); always in the summary, so a clean run shows its zeros.
     rejected_messages: int = 0         # malformed input messages dropped before reaching the model
     stale_inputs: int = 0              # cycles skipped before the model: a required input missing or too old
+    stale_after_inference: int = 0     # results discarded: the observation was too old when the model returned
     bad_outputs: int = 0               # model outputs refused: wrong type / shape / dtype, NaN (see skip reasons)
     model_timeouts: int = 0            # model calls past model_deadline_ms (the late result is discarded)
     step_limited: int = 0              # commands where some joint's step was cut to max_velocity × dt
     position_clipped: int = 0          # commands where some value was clipped to the joint limits
     max_step: float = 0.0              # largest per-joint step of any published command (rad or m)
     # Filled by the ROS 2 node (joshua.ros.inference_node); shown in the summary only when non-zero.
-    stale_after_inference: int = 0     # results discarded: the observation was too old when the model returned
     chunk_actions_expired: int = 0     # queued chunk actions dropped: their observation passed max_chunk_age_ms
     rate_capped: int = 0               # triggers / commands held back by the control_rate_hz cap
     no_reference: int = 0              # commands refused: no measured joint position to limit the first step from
@@ -75,13 +75,13 @@ class CycleStats:
             "latency_p99_ms": round(self.percentile_ms(99), 4),
         }
         for key in (
-            "rejected_messages", "stale_inputs", "bad_outputs", "model_timeouts", "step_limited",
-            "position_clipped",
+            "rejected_messages", "stale_inputs", "stale_after_inference", "bad_outputs", "model_timeouts",
+            "step_limited", "position_clipped",
         ):
             summary[key] = getattr(self, key)
         summary["max_step"] = round(self.max_step, 6)
         for key in (
-            "stale_after_inference", "chunk_actions_expired", "rate_capped", "no_reference", "missed_ticks",
+            "chunk_actions_expired", "rate_capped", "no_reference", "missed_ticks",
             "chunk_actions_discarded",
         ):
             if getattr(self, key):

@@ -15,8 +15,9 @@ Threads (nothing here ever blocks a subscription):
   and the model, while the other inputs keep flowing on the main node (triggers that arrive while
   a cycle runs wait in the depth-1 queue: the next cycle uses the newest inputs). Each cycle
   snapshots the cache, checks that every required input is fresh (`max_input_age_ms`), builds an
-  `Observation`, calls `model.forward`, makes the result safe with `ActionGuard` (clip to the joint
-  limits, drop NaN/inf) and publishes it.
+  `Observation`, calls `model.forward` and validates its output in one guarded region
+  (`joshua.inference.run_cycle`), checks freshness again, and publishes what the motion guard
+  (`joshua.ros.guard`: position clip, per-joint step limit) makes of it.
 
 Chunked models (`{"action_chunk": (T, D)}`):
 
@@ -30,10 +31,15 @@ Chunked models (`{"action_chunk": (T, D)}`):
   checked before every drained action too: when a required input goes stale the queue is dropped
   and nothing moves.
 
-Safety: with `enable_control: false` (the default in conf/model/*.yaml) no command publisher is
-even created; actions are computed and logged (throttled). Stale inputs skip the cycle with a
-reason (counted, throttled warning, `/diagnostics`). A model exception is counted and logged and
-the node keeps cycling. SIGINT/SIGTERM stop `run_node` within a second and print the summary.
+Safety (docs/safety.md has every rule): with `enable_control: false` (the default in
+conf/model/*.yaml) no command publisher is even created; actions are computed, guarded and logged
+(throttled). Stale inputs skip the cycle with a reason (counted, throttled warning, `/diagnostics`)
+and re-anchor the step limit on the measured position. A model exception or malformed output is
+counted and the node keeps cycling; a model call past `model_deadline_ms` turns `/diagnostics`
+ERROR (a watchdog timer on the diagnostics group) and its result is dropped; `control_rate_hz` caps
+cycles and drains in both trigger modes. A crashed cycle thread stops all commands and is recorded
+in `stats.fatal` (infer.py exits 3). SIGINT/SIGTERM stop `run_node` within a second and print the
+summary.
 """
 
 from __future__ import annotations

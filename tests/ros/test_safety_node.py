@@ -232,14 +232,15 @@ def test_a_hung_model_turns_diagnostics_error_and_nothing_is_commanded(run):
     assert any("past its deadline" in r for r in node.stats.skip_reasons)
 
 
-def test_a_crashed_inference_thread_is_fatal_and_reported_as_error(run):
+@pytest.mark.parametrize("trigger", ["timer", "on_message"])
+def test_a_crashed_inference_thread_is_fatal_and_reported_as_error(run, trigger):
     def script(i, obs):
         if i == 3:
             raise ThreadKiller("boom")
         return {"actions": np.zeros(len(JOINTS))}
 
-    config = make_config(prefix())
-    node, h = run(config, ScriptedModel(script))
+    config = make_config(prefix(), trigger=trigger)
+    node, h = run(config, ScriptedModel(script), hz=30)
     assert wait_until(node.done.is_set, 5)
     assert "inference thread crashed: ThreadKiller: boom" in node.stats.fatal
     assert wait_until(
