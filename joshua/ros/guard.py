@@ -198,7 +198,7 @@ class RateCap:
     """Token bucket at `rate_hz` holding at most `burst` tokens: over any window W at most
     W × rate_hz + burst admissions, while a tick up to (burst − 1) periods early still passes."""
 
-    def __init__(self, rate_hz: float, burst: float = 1.5):
+    def __init__(self, rate_hz: float, burst: float = 2.0):
         self.period_s = 1.0 / rate_hz
         self.burst = burst
         self._tokens = burst
