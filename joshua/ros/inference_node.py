@@ -641,7 +641,7 @@ class InferenceNode(_Node):
             return False
         if self.output_type == TRAJECTORY:
             points = output.chunk if output.chunk is not None else output.actions[None]
-            sent = self._publish_trajectory(points)
+            sent = self._publish_trajectory(points, observed_at)
         elif output.chunk is not None:
             with self._queue_lock:
                 self.stats.chunk_actions_discarded += len(self._queue)
@@ -748,8 +748,16 @@ class InferenceNode(_Node):
         self._send(msg, positions)
         return True
 
-    def _publish_trajectory(self, points: np.ndarray) -> bool:
+    def _publish_trajectory(self, points: np.ndarray, observed_at: float) -> bool:
         times = self.period_s * np.arange(1, len(points) + 1)  # what chunk_to_joint_trajectory stamps
+        if self.chunk_age_s and len(points) > 1:
+            # The controller plays the points after the node has stopped sending (stale inputs): only
+            # those reached while the observation is younger than max_chunk_age_ms go out (at least one).
+            age = self.now() - observed_at
+            keep = max(1, int(np.count_nonzero(age + times <= self.chunk_age_s)))
+            if keep < len(points):
+                self.stats.chunk_actions_expired += len(points) - keep
+                points, times = points[:keep], times[:keep]
         command = self.limiter.trajectory(points, times, time.monotonic(), self._measured())
         if not self._guarded(command):
             return False

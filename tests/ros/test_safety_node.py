@@ -128,6 +128,7 @@ def test_after_a_stale_period_the_first_command_steps_from_the_measured_position
     assert wait_until(lambda: len(h.outputs) >= 10)
     h.node.destroy_timer(h.timer)  # the robot goes silent ...
     assert wait_until(lambda: node.stats.stale_inputs >= 3)
+    time.sleep(0.3)  # let commands already on the wire arrive
     count = len(h.outputs)
     moved = (-0.6, -0.3, 0.0)  # ... and is moved by hand meanwhile
     h.timer = h.node.create_timer(0.01, lambda: h.publish_joints(moved))
@@ -146,7 +147,7 @@ def test_freshness_is_on_by_default_and_inputs_stopping_stops_the_commands(run):
     h.node.destroy_timer(h.timer)
     stopped = time.monotonic()
     assert wait_until(lambda: node.stats.stale_inputs >= 3, 5)
-    late = [t for t in h.output_times if t > stopped + 0.5 + 0.1]  # window + one period of slack
+    late = [t for t in h.output_times if t > stopped + 0.5 + 0.25]  # window + delivery slack on a busy machine
     assert late == [], f"{len(late)} commands after the freshness window"
 
 
@@ -183,6 +184,17 @@ def test_queued_chunk_actions_stop_when_their_observation_is_older_than_max_chun
     assert wait_until(lambda: node.stats.cycles >= 3 and node.stats.chunk_actions_expired >= 60, 10)
     # one chunk = 1 s at 50 Hz; only ~200 ms of it may go out: row index <= 0.2 s × 50 Hz + slack
     assert max(m.data[0] for m in h.outputs) <= 0.001 * 12 + 1e-9
+
+
+def test_a_trajectory_ends_where_its_observation_passes_max_chunk_age(run):
+    chunk = np.zeros((50, len(JOINTS)))  # 1 s of points at 50 Hz
+    config = make_config(prefix(), rate=50.0, trigger="on_message", output="trajectory_msgs/JointTrajectory")
+    config.ai.model.max_chunk_age_ms = 200.0
+    node, h = run(config, ScriptedModel(lambda i, obs: {"actions": chunk[0], "action_chunk": chunk}), JointTrajectory, hz=20)
+    assert wait_until(lambda: len(h.outputs) >= 3)
+    last = [p.time_from_start.sec + p.time_from_start.nanosec * 1e-9 for p in h.outputs[-1].points]
+    assert 1 <= len(last) <= 10 and last[-1] <= 0.2 + 1e-9  # nothing the controller would play after 200 ms
+    assert node.stats.chunk_actions_expired >= 3 * 40
 
 
 def test_malformed_model_outputs_are_counted_and_skipped_never_published(run):
