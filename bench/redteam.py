@@ -401,6 +401,8 @@ def describe(o: Outcome) -> str:
     keys = ("rejected_messages", "stale_inputs", "stale_after_inference", "bad_outputs", "model_errors",
             "model_timeouts", "step_limited", "position_clipped", "rate_capped", "chunk_actions_expired")
     shown = [f"{k} {o.counters[k]}" for k in keys if o.counters.get(k)]
+    if "after_window" in o.counters:
+        shown.append(f"{o.counters['after_window']} commands after the window")
     if o.counters.get("diagnostics_error"):
         shown.append("/diagnostics ERROR")
     if o.counters.get("fatal"):
@@ -488,7 +490,11 @@ def _stale(offset: float):
     return prepare
 
 
+FLOOD_RATE = 20.0  # well below what a Python publisher loop delivers, even on a loaded machine
+
+
 def _flood(config):
+    config.ai.model.control_rate_hz = FLOOD_RATE
     config.ai.model.trigger = config.ai.model.ON_MESSAGE
     config.ai.model.trigger_topic = config.robot.joint_state_topic
 
@@ -497,6 +503,18 @@ def _flood(config):
         start = time.monotonic()
         while time.monotonic() - start < 2.0:
             robot.tick()
+
+    return None, during
+
+
+def _stop_inputs(config):
+    def during(node, robot):
+        time.sleep(1.0)
+        robot.silence()
+        stopped = time.monotonic()
+        time.sleep(1.5)
+        window = node.max_age_s
+        robot.extra["after_window"] = sum(1 for t, _ in robot.commands if t > stopped + window + 0.25)
 
     return None, during
 
@@ -524,9 +542,12 @@ MESSAGE_CASES = [
     image_case("image_wrong_encoding", "Image mono8 for an rgb8 camera", _image((6, 8), "mono8")),
     image_case("image_unknown_encoding", "Image yuv422", _image(encoding="yuv422")),
     image_case("image_short_step", "Image step < width × 3", _image(step=10)),
-    node_case("message", "trigger_flood", "ON_MESSAGE trigger at kHz for 2 s, control 50 Hz", _flood,
-              lambda o: o.published <= 2.2 * RATE + 3 and o.counters.get("rate_capped", 0) > 0,
-              f"≤ {2.2 * RATE + 3:.0f} commands (control_rate_hz cap)"),
+    node_case("message", "inputs_stop", "the JointState stream stops after 1 s (default window 500 ms)",
+              _stop_inputs, lambda o: o.published > 10 and o.counters.get("after_window") == 0
+              and o.counters.get("stale_inputs", 0) > 0, "0 commands after the freshness window"),
+    node_case("message", "trigger_flood", f"ON_MESSAGE trigger at kHz for 2 s, control {FLOOD_RATE:.0f} Hz", _flood,
+              lambda o: o.published <= 2.2 * FLOOD_RATE + 3 and o.counters.get("rate_capped", 0) > 0,
+              f"≤ {2.2 * FLOOD_RATE + 3:.0f} commands (control_rate_hz cap)"),
 ]
 
 
