@@ -104,6 +104,7 @@ class MotionLimiter:
         # single position command, 1 + T knots for a trajectory); None = take the measured position.
         self._times: np.ndarray | None = None
         self._knots: np.ndarray | None = None
+        self._sent_at = 0.0  # when the last command went out
 
     @classmethod
     def from_config(cls, config: joshua_pb2.SystemConfig) -> MotionLimiter:
@@ -118,10 +119,6 @@ class MotionLimiter:
     def reset(self) -> None:
         """Forget the last command: the next one is limited from the measured position."""
         self._times = self._knots = None
-
-    @property
-    def anchored(self) -> bool:
-        return self._knots is not None
 
     def reference(self, now: float, measured: np.ndarray | None) -> np.ndarray | None:
         """Where the robot was last told to be at `now` (measured when nothing was commanded)."""
@@ -150,15 +147,15 @@ class MotionLimiter:
         if reference is None:
             if self.velocity_limited:
                 return None
-            self._times, self._knots = np.array([now]), target[None]
+            self._times, self._knots, self._sent_at = np.array([now]), target[None], now
             return Limited(target, clipped, False, 0.0)
         dt = self.period_s
-        if self._times is not None:
-            dt = min(max(now - self._times[-1], 0.0), self.period_s)
+        if self._knots is not None:
+            dt = min(max(now - self._sent_at, 0.0), self.period_s)
         stepped, limited = self._step(reference, target, dt)
         # a measured position outside the limits must not pull the command out with it
         stepped = np.clip(stepped, self.lower, self.upper)
-        self._times, self._knots = np.array([now]), stepped[None]
+        self._times, self._knots, self._sent_at = np.array([now]), stepped[None], now
         return Limited(stepped, clipped, limited, float(np.max(np.abs(stepped - reference), initial=0.0)))
 
     def trajectory(
@@ -184,6 +181,7 @@ class MotionLimiter:
             out[i], previous, previous_time = stepped, stepped, times[i]
         self._times = np.concatenate([[now], now + times])
         self._knots = np.vstack([reference[None], out])
+        self._sent_at = now
         return Limited(out, clipped, limited, max_step)
 
 

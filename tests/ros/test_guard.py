@@ -89,6 +89,13 @@ def test_every_trajectory_point_is_limited_over_its_time_from_start():
     assert np.all(np.abs(nxt.positions[0] - at_02) <= np.array([0.1, 0.05]) + 1e-12)
 
 
+def test_a_command_after_a_trajectory_steps_from_where_the_trajectory_is_now():
+    lim = limiter()
+    lim.trajectory(np.array([[1.0, 1.0], [1.0, 1.0]]), np.array([0.1, 0.2]), now=0.0, measured=np.zeros(2))
+    out = lim.command(np.array([1.0, 1.0]), now=0.15, measured=np.zeros(2))  # halfway between the points
+    np.testing.assert_allclose(out.positions, [0.25, 0.125])  # at (0.15, 0.075) now, + one period of max_velocity
+
+
 def test_random_noise_at_full_range_never_steps_more_than_max_velocity_dt():
     rng = np.random.default_rng(0)
     lim = limiter(vmax=(1.0, 1.0), lower=(-3.14, -3.14), upper=(3.14, 3.14), period=1 / 30)
