@@ -168,7 +168,6 @@ def test_capture_time_and_frame_gaps_reach_stock_lerobot_and_the_episode_metadat
         session.command("start")
         assert session.wait_idle()
         for f in recorded[index]:
-            f.images = {k: v[: spec.cameras[0].height] for k, v in f.images.items()}
             assert session.submit_frame(f)
         session.command("save")
     stats = session.close()
