@@ -165,7 +165,7 @@ def train_run(name: str, args: argparse.Namespace, out: Path) -> dict[str, Any]:
     run_dir = out / "runs" / name.replace("@", "_")
     overrides = task_overrides + [
         f"ai.training.output_dir={run_dir}", "ai.training.log_interval=1", "ai.training.save_interval=0",
-        f"+ai.training.extra={{max_seconds: {args.budget_s}, video_steps: {args.video_steps}}}",
+        f"ai.training.max_seconds={args.budget_s}", f"ai.training.video_steps={args.video_steps}",
         f"viewer={'video' if args.video else 'none'}",
     ]
     if args.tracking == "none":

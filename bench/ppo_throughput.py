@@ -247,7 +247,7 @@ def ours_overrides(task: str, num_envs: int, unroll: int, total: int, log_interv
         "ai.training.save_interval=0",
         "tracking=none",   # the bench measures training, not a tracking store
         f"ai.training.output_dir={out_dir}",
-        f"+ai.training.extra={{max_seconds: {budget_s}}}",
+        f"ai.training.max_seconds={budget_s}",
     ]
     if shared:
         ov += [

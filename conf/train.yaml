@@ -27,9 +27,12 @@ ai:
     resume: ${resume}
     viewer: ${viewer}
     output_dir: ""         # "" = the run dir (run.output_dir, the Hydra run dir)
-    save_interval: 50      # updates between checkpoints (and one at the end)
-    log_interval: 5        # updates between progress lines / metrics (the only host sync)
+    # null = unset = the default declared once in joshua/config/training.py (docs/training.md)
+    save_interval: null    # updates between checkpoints (and one at the end)
+    log_interval: null     # updates between progress lines / metrics (the only host sync)
     video_interval: 0      # updates between videos (0 = only at the end when viewer != none)
+    max_seconds: null      # wall-clock budget (s): stop with a checkpoint at the first log point past it
+    video_steps: null      # video length in control steps (null: min(episode length, 300))
 
 run:
   name: train_${oc.select:ai.training.task.name,${ai.training.backend}}   # backend=lerobot has no task

@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import logging
 import sys
-import time
 from collections.abc import Callable
 from pathlib import Path
 
@@ -21,6 +20,8 @@ from joshua.config import (
     save_pbtxt,
 )
 from joshua.config.compose import CONF_DIR, register_resolvers
+from joshua.config.paths import check_checkpoint_paths, check_run_dirs, continues, fresh_run_dir, holds_run
+from joshua.config.secrets import redact_yaml_files, secret_fields
 from joshua.proto import joshua_pb2
 
 log = logging.getLogger("joshua")
@@ -74,34 +75,78 @@ def dispatch(config: SystemConfig) -> object:
     """Run whatever the config's operation_mode says."""
     runner = RUNNERS.get(config.operation_mode)
     if runner is None:
+        mode = config.operation_mode
+        name = OperationMode.Name(mode) if mode in OperationMode.values() else str(mode)
         raise ConfigError(
-            f"operation_mode {OperationMode.Name(config.operation_mode)} has no runner; "
-            f"runnable: {', '.join(OperationMode.Name(m) for m in RUNNERS)}"
+            f"operation_mode {name} has no runner; allowed: {', '.join(OperationMode.Name(m) for m in RUNNERS)}"
         )
     return runner(config)
 
 
 def run_config(config: SystemConfig, output_dir: str | Path) -> object:
-    """Finalize, write `<output_dir>/system_config.pbtxt` (the run's source of truth), dispatch."""
+    """Finalize, check the paths it reads and writes, write `<output_dir>/system_config.pbtxt` (the
+    run's source of truth, secrets redacted), dispatch."""
     config = finalize(config)
+    check_run_dirs(config, output_dir)
+    check_checkpoint_paths(config)
+    for field in secret_fields(config):
+        log.warning("%s holds a credential: it is used but written nowhere (REDACTED in system_config.pbtxt and "
+                    "the tracker); prefer the environment or fsspec's credential files", field)
+    hydra_dir = Path(output_dir) / ".hydra"
+    if hydra_dir.is_dir():
+        redact_yaml_files(hydra_dir)
     config.run.output_dir = str(output_dir)
     path = save_pbtxt(config, Path(output_dir) / SYSTEM_CONFIG_FILENAME)
     log.info("config: %s", path)
     return dispatch(config)
 
 
-def run_pbtxt(path: str | Path) -> object:
+def run_pbtxt(path: str | Path, resume: str = "") -> object:
+    """Run a .pbtxt in a fresh run dir; `resume` (or the file's ai.training.resume) pointing into the
+    recorded run dir continues that run in place."""
     config = load_pbtxt(path)
+    if resume:
+        config.ai.training.resume = resume
     setup_logging(config.run.log_level)
     name = config.run.name or Path(path).stem
-    output_dir = Path(config.run.output_dir or f"outputs/{name}/{time.strftime('%Y-%m-%d_%H-%M-%S')}")
+    recorded = [d for d in (config.run.output_dir, config.ai.training.output_dir) if d]
+    if recorded and (continues(config, recorded[0]) or not holds_run(recorded[0])):
+        output_dir = Path(recorded[0])
+    else:
+        output_dir = fresh_run_dir(name)
+        config.run.output_dir = ""
+        for old in recorded:
+            log.info("%s holds an earlier run; this run writes to %s (resume=%s continues that one)",
+                     old, output_dir, old)
+    if config.ai.training.output_dir and not continues(config, config.ai.training.output_dir) \
+            and holds_run(config.ai.training.output_dir):
+        config.ai.training.output_dir = ""
     return run_config(config, output_dir)
+
+
+def _explicit_run_dir_taken(argv: list[str]) -> str | None:
+    """`hydra.run.dir=X` naming a folder that holds another run (Hydra would rewrite its .hydra/ before
+    the job starts, so this is checked first): the error line, or None."""
+    given = dict(a.split("=", 1) for a in argv if "=" in a and not a.startswith("-"))
+    run_dir = given.get("hydra.run.dir")
+    resume = given.get("resume") or given.get("ai.training.resume")
+    if not run_dir or not holds_run(run_dir):
+        return None
+    if resume and Path(run_dir).resolve() in (Path(resume).resolve(), *Path(resume).resolve().parents):
+        return None
+    return (f"run.output_dir (hydra.run.dir) {run_dir!r} already holds a run (it is not empty); a run never "
+            f"overwrites another: pick a new folder, or continue that run with resume={run_dir}")
 
 
 def _hydra_main(config_name: str) -> int:
     import hydra
     from hydra.core.hydra_config import HydraConfig
     from omegaconf import DictConfig
+
+    taken = _explicit_run_dir_taken(sys.argv[1:])
+    if taken and "-m" not in sys.argv and "--multirun" not in sys.argv:
+        print(f"config error: {taken}", file=sys.stderr)
+        return 2
 
     register_resolvers()
     result: dict[str, object] = {}
@@ -112,7 +157,7 @@ def _hydra_main(config_name: str) -> int:
         try:
             outcome = run_config(compile_config(cfg), HydraConfig.get().runtime.output_dir)
         except ConfigError as err:
-            log.error("config error: %s", err)
+            print(f"config error: {err}", file=sys.stderr)  # one line, whatever the terminal width
             result["code"] = 2
             return None
         return getattr(outcome, "objective", None)  # sweepers (Optuna) read a float
@@ -134,11 +179,13 @@ def main(argv: list[str] | None = None, config_name: str = "infer") -> int:
         else:
             arg = next(a for a in argv if a.startswith("--config="))
             path, rest = arg.split("=", 1)[1], [a for a in argv if a != arg]
-        if rest:
-            print(f"error: --config takes no other arguments (got {rest}); edit the .pbtxt", file=sys.stderr)
+        resume = [a for a in rest if a.startswith("resume=")]
+        if len(resume) > 1 or len(rest) > len(resume):
+            print(f"error: --config takes only resume=<run dir> besides the file (got {rest}); edit the .pbtxt",
+                  file=sys.stderr)
             return 2
         try:
-            run_pbtxt(path)
+            run_pbtxt(path, resume[0].split("=", 1)[1] if resume else "")
         except ConfigError as err:
             print(f"config error: {err}", file=sys.stderr)
             return 2

@@ -13,15 +13,15 @@ ai:
   training:
     backend: lerobot
     task: null
-    lerobot:
+    lerobot:               # null = the default declared in joshua/config/training.py (docs/training.md)
       policy: ${policy}
       dataset: ${dataset}
-      steps: 20000
-      batch_size: 8
+      steps: null             # optimizer steps in the whole run
+      batch_size: null
       num_workers: 4          # DataLoader workers (0 = decode in the training process)
-      log_interval: 100       # steps between metrics (the host reads the device only here)
-      save_interval: 5000     # steps between checkpoints (and one at the end)
-      eval_interval: 1000     # steps between validation passes on dataset.val_episodes (and one at the end)
+      log_interval: null      # steps between metrics (the host reads the device only here)
+      save_interval: null     # steps between checkpoints (and one at the end)
+      eval_interval: null     # steps between validation passes on dataset.val_episodes (and one at the end)
       eval_batches: 0         # validation batches per pass (0 = all)
       learning_rate: 0        # 0 = the policy's optimizer preset (SmolVLA 1e-4, ACT 1e-5, diffusion 1e-4)
       device: auto            # cuda where visible, else cpu

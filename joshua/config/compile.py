@@ -8,6 +8,7 @@ closest valid name, rather than protobuf's bare "has no field named" message.
 from __future__ import annotations
 
 import difflib
+import math
 from collections.abc import Mapping
 from typing import Any
 
@@ -65,6 +66,8 @@ def _check_scalar(value: Any, field: FieldDescriptor, path: str) -> None:
     elif kind in (FieldDescriptor.TYPE_DOUBLE, FieldDescriptor.TYPE_FLOAT):
         if isinstance(value, bool) or not isinstance(value, int | float):
             raise ConfigError(f"{path}: expected a number, got {value!r}")
+        if not math.isfinite(value):
+            raise ConfigError(f"{path} = {value}: expected a finite number")
     elif kind != FieldDescriptor.TYPE_BYTES:  # the integer types
         if isinstance(value, bool) or not isinstance(value, int):
             raise ConfigError(f"{path}: expected an integer, got {value!r}")
@@ -105,6 +108,8 @@ def check_fields(data: Mapping[str, Any], descriptor: Descriptor, path: str = ""
                 f"unknown field {here!r} in {descriptor.name}{closest(str(key), _field_names(descriptor))}; "
                 f"valid fields: {', '.join(_field_names(descriptor))}"
             )
+        if value is None:
+            continue  # null means "leave unset" (a YAML key listed only to be overridable); dropped before parsing
         if field.message_type is not None and field.message_type.GetOptions().map_entry:
             if not isinstance(value, Mapping):
                 raise ConfigError(f"{here}: expected a mapping, got {value!r}")

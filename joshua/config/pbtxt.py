@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import logging
 import re
 from pathlib import Path
 
@@ -9,8 +10,10 @@ from google.protobuf import text_format
 
 from joshua.config.compile import closest
 from joshua.config.errors import ConfigError
+from joshua.config.secrets import drop_redacted, redact_config
 from joshua.proto import joshua_pb2
 
+log = logging.getLogger(__name__)
 SYSTEM_CONFIG_FILENAME = "system_config.pbtxt"
 _HEADER = "# JOSHUA AI SystemConfig (proto/joshua.proto). Run it again: ./run.sh --config {path}\n"
 _UNKNOWN_FIELD = re.compile(r'Message type "([\w.]+)" has no field named "(\w+)"')
@@ -52,10 +55,17 @@ def parse_pbtxt(text: str, source: str = "<string>") -> joshua_pb2.SystemConfig:
 
 
 def load_pbtxt(path: str | Path) -> joshua_pb2.SystemConfig:
+    """Parse a .pbtxt file; storage options it carries as REDACTED are dropped (the storage backend
+    then reads those credentials from the environment or its config files)."""
     path = Path(path)
     if not path.is_file():
         raise ConfigError(f"{path}: no such config file (expected a SystemConfig .pbtxt)")
-    return parse_pbtxt(path.read_text(), str(path))
+    config = parse_pbtxt(path.read_text(), str(path))
+    dropped = drop_redacted(config)
+    if dropped:
+        log.info("%s: storage options %s were redacted when written; taken from the environment / fsspec's "
+                 "credential sources instead", path, ", ".join(dropped))
+    return config
 
 
 def to_pbtxt(message: joshua_pb2.SystemConfig) -> str:
@@ -63,10 +73,11 @@ def to_pbtxt(message: joshua_pb2.SystemConfig) -> str:
 
 
 def save_pbtxt(message: joshua_pb2.SystemConfig, path: str | Path) -> Path:
-    """Write the message atomically (tmp + rename), so a crash never leaves half a config."""
+    """Write the message atomically (tmp + rename), so a crash never leaves half a config; secrets
+    are redacted (joshua/config/secrets.py)."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_suffix(path.suffix + ".tmp")
-    tmp.write_text(_HEADER.format(path=path) + to_pbtxt(message))
+    tmp.write_text(_HEADER.format(path=path) + to_pbtxt(redact_config(message)))
     tmp.replace(path)
     return path

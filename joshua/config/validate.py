@@ -10,6 +10,7 @@ import math
 import re
 
 from joshua.config.errors import ConfigError
+from joshua.config.training import apply_training_defaults, validate_training
 from joshua.proto import joshua_pb2
 
 SystemConfig = joshua_pb2.SystemConfig
@@ -68,6 +69,7 @@ def apply_defaults(config: SystemConfig) -> SystemConfig:
         from joshua.data.settings import apply_data_store_defaults
 
         apply_data_store_defaults(config)
+    apply_training_defaults(config)
     return config
 
 
@@ -277,6 +279,7 @@ def validate(config: SystemConfig) -> SystemConfig:
         from joshua.data.settings import validate_data_store
 
         validate_data_store(config)
+    validate_training(config)
     if config.operation_mode == joshua_pb2.TRAINING and config.ai.training.HasField("distributed"):
         validate_distributed(config.ai.training.distributed)
     if config.operation_mode == joshua_pb2.TRAINING and config.ai.training.backend == "lerobot":

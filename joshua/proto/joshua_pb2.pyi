@@ -362,7 +362,7 @@ class PPOConfig(_message.Message):
     def __init__(self, num_envs: _Optional[int] = ..., total_timesteps: _Optional[int] = ..., num_steps: _Optional[int] = ..., learning_rate: _Optional[float] = ..., anneal_lr: _Optional[bool] = ..., gamma: _Optional[float] = ..., gae_lambda: _Optional[float] = ..., update_epochs: _Optional[int] = ..., num_minibatches: _Optional[int] = ..., clip_coef: _Optional[float] = ..., clip_vloss: _Optional[bool] = ..., ent_coef: _Optional[float] = ..., vf_coef: _Optional[float] = ..., max_grad_norm: _Optional[float] = ..., norm_adv: _Optional[bool] = ..., normalize_observations: _Optional[bool] = ..., reward_scale: _Optional[float] = ..., hidden_sizes: _Optional[_Iterable[int]] = ..., activation: _Optional[str] = ..., target_kl: _Optional[float] = ..., init_log_std: _Optional[float] = ..., shared_backbone: _Optional[bool] = ..., eval_envs: _Optional[int] = ..., lr_schedule: _Optional[str] = ..., desired_kl: _Optional[float] = ..., min_learning_rate: _Optional[float] = ..., max_learning_rate: _Optional[float] = ..., norm_adv_batch: _Optional[bool] = ..., adam_eps: _Optional[float] = ..., segment_length: _Optional[int] = ..., policy_distribution: _Optional[str] = ..., stacked_trunks: _Optional[bool] = ..., flat_params: _Optional[bool] = ..., network_init: _Optional[str] = ..., recompute_advantages: _Optional[bool] = ..., advantage_form: _Optional[str] = ..., obs_clip: _Optional[float] = ...) -> None: ...
 
 class TrainingConfig(_message.Message):
-    __slots__ = ("backend", "task", "ppo", "seed", "output_dir", "resume", "save_interval", "log_interval", "video_interval", "viewer", "distributed", "lerobot", "extra")
+    __slots__ = ("backend", "task", "ppo", "seed", "output_dir", "resume", "save_interval", "log_interval", "video_interval", "viewer", "distributed", "lerobot", "max_seconds", "video_steps")
     BACKEND_FIELD_NUMBER: _ClassVar[int]
     TASK_FIELD_NUMBER: _ClassVar[int]
     PPO_FIELD_NUMBER: _ClassVar[int]
@@ -375,7 +375,8 @@ class TrainingConfig(_message.Message):
     VIEWER_FIELD_NUMBER: _ClassVar[int]
     DISTRIBUTED_FIELD_NUMBER: _ClassVar[int]
     LEROBOT_FIELD_NUMBER: _ClassVar[int]
-    EXTRA_FIELD_NUMBER: _ClassVar[int]
+    MAX_SECONDS_FIELD_NUMBER: _ClassVar[int]
+    VIDEO_STEPS_FIELD_NUMBER: _ClassVar[int]
     backend: str
     task: TaskConfig
     ppo: PPOConfig
@@ -388,8 +389,9 @@ class TrainingConfig(_message.Message):
     viewer: str
     distributed: DistributedConfig
     lerobot: LeRobotTrainingConfig
-    extra: _struct_pb2.Struct
-    def __init__(self, backend: _Optional[str] = ..., task: _Optional[_Union[TaskConfig, _Mapping]] = ..., ppo: _Optional[_Union[PPOConfig, _Mapping]] = ..., seed: _Optional[int] = ..., output_dir: _Optional[str] = ..., resume: _Optional[str] = ..., save_interval: _Optional[int] = ..., log_interval: _Optional[int] = ..., video_interval: _Optional[int] = ..., viewer: _Optional[str] = ..., distributed: _Optional[_Union[DistributedConfig, _Mapping]] = ..., lerobot: _Optional[_Union[LeRobotTrainingConfig, _Mapping]] = ..., extra: _Optional[_Union[_struct_pb2.Struct, _Mapping]] = ...) -> None: ...
+    max_seconds: float
+    video_steps: int
+    def __init__(self, backend: _Optional[str] = ..., task: _Optional[_Union[TaskConfig, _Mapping]] = ..., ppo: _Optional[_Union[PPOConfig, _Mapping]] = ..., seed: _Optional[int] = ..., output_dir: _Optional[str] = ..., resume: _Optional[str] = ..., save_interval: _Optional[int] = ..., log_interval: _Optional[int] = ..., video_interval: _Optional[int] = ..., viewer: _Optional[str] = ..., distributed: _Optional[_Union[DistributedConfig, _Mapping]] = ..., lerobot: _Optional[_Union[LeRobotTrainingConfig, _Mapping]] = ..., max_seconds: _Optional[float] = ..., video_steps: _Optional[int] = ...) -> None: ...
 
 class LeRobotTrainingConfig(_message.Message):
     __slots__ = ("policy", "dataset", "steps", "batch_size", "num_workers", "log_interval", "save_interval", "eval_interval", "eval_batches", "learning_rate", "device", "amp", "rename_map")

@@ -14,6 +14,7 @@ from pathlib import Path
 from google.protobuf import json_format
 
 from joshua.config import SYSTEM_CONFIG_FILENAME, ConfigError
+from joshua.config.secrets import redact_config
 from joshua.models.registry import model_type_name
 from joshua.proto import joshua_pb2
 from joshua.tracking.mlflow_tracker import PARENT_RUN_ENV, PARENT_RUN_FILE, MlflowTracker
@@ -65,8 +66,9 @@ def open_tracker(config: joshua_pb2.SystemConfig):
         tags=run_tags(config),
     )
     # Every field, defaults included, so runs compare side by side (seed 0 vs 1) in the UI.
-    tracker.log_params(
-        json_format.MessageToDict(config, always_print_fields_with_no_presence=True, preserving_proto_field_name=True)
+    tracker.log_params(  # secrets redacted: credentials come from the environment, never from the tracker
+        json_format.MessageToDict(redact_config(config), always_print_fields_with_no_presence=True,
+                                  preserving_proto_field_name=True)
     )
     for artifact, dest in ((run_dir / SYSTEM_CONFIG_FILENAME, None), (run_dir / ".hydra", "hydra")):
         if artifact.exists():

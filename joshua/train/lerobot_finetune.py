@@ -25,6 +25,7 @@ from dataclasses import replace
 from pathlib import Path
 
 from joshua.config.errors import ConfigError
+from joshua.config.training import LEROBOT_DEFAULTS
 from joshua.proto import joshua_pb2
 from joshua.train.finetune import dataset as ds
 from joshua.train.finetune import policy as pol
@@ -33,14 +34,12 @@ from joshua.train.trainer import TrainResult
 
 log = logging.getLogger(__name__)
 
-DEFAULTS = {"steps": 1000, "batch_size": 8, "log_interval": 50, "save_interval": 1000, "eval_interval": 500}
-
-
 def settings_with_defaults(settings: joshua_pb2.LeRobotTrainingConfig) -> joshua_pb2.LeRobotTrainingConfig:
+    """A copy with the unset fields at their defaults (declared once, in joshua/config/training.py)."""
     out = joshua_pb2.LeRobotTrainingConfig()
     out.CopyFrom(settings)
-    for name, value in DEFAULTS.items():
-        if not getattr(out, name):
+    for name, (value, _) in LEROBOT_DEFAULTS.items():
+        if not out.HasField(name):
             setattr(out, name, value)
     return out
 
@@ -138,6 +137,17 @@ def make_loader(dataset, config, sampler, device: str):
 
 
 def train_lerobot(config: joshua_pb2.SystemConfig, tracker) -> TrainResult:
+    tc = config.ai.training
+    settings = settings_with_defaults(tc.lerobot)
+    # the checkpoint paths first: a wrong one fails in a second, before torch, LeRobot or any weights load
+    try:
+        resume_from = find_resume_checkpoint(tc.resume) if tc.resume else None
+        if resume_from is not None:
+            pretrained = resume_from / pol.PRETRAINED_MODEL_DIR
+        else:
+            pretrained = pol.find_pretrained(settings.policy.path) if settings.policy.path else None
+    except FileNotFoundError as err:
+        raise ConfigError(str(err)) from err
     import torch
     from lerobot.common.train_utils import (
         get_step_checkpoint_dir,
@@ -156,8 +166,6 @@ def train_lerobot(config: joshua_pb2.SystemConfig, tracker) -> TrainResult:
     from lerobot.utils.utils import cycle
     from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 
-    tc = config.ai.training
-    settings = settings_with_defaults(tc.lerobot)
     run_dir = Path(tc.output_dir or config.run.output_dir or "outputs/train_lerobot").resolve()
     run_dir.mkdir(parents=True, exist_ok=True)
 
@@ -165,11 +173,6 @@ def train_lerobot(config: joshua_pb2.SystemConfig, tracker) -> TrainResult:
     source = ds.open_source(settings.dataset)
     meta = LeRobotDatasetMetadata(source.repo_id, root=source.root)
     device = pol.resolve_device(settings.device)
-    resume_from = find_resume_checkpoint(tc.resume) if tc.resume else None
-    if resume_from is not None:
-        pretrained = resume_from / pol.PRETRAINED_MODEL_DIR
-    else:
-        pretrained = pol.find_pretrained(settings.policy.path) if settings.policy.path else None
     policy_config = pol.make_config(settings, device, pretrained)
     pol.check_features(policy_config, meta, dict(settings.rename_map), source.root)
     train_config = pipeline_config(settings, source, policy_config, run_dir, int(tc.seed))

@@ -22,15 +22,14 @@ from typing import Any
 
 import jax
 import numpy as np
-from google.protobuf import json_format
 
 from joshua.config.compile import message_to_dict
 from joshua.config.errors import ConfigError
+from joshua.config.secrets import redact_config
+from joshua.config.training import BACKENDS, TRAINING_DEFAULTS, VIEWERS, ppo_values_from_message
 from joshua.proto import joshua_pb2
 
 log = logging.getLogger(__name__)
-BACKENDS = ("mjx", "isaac", "lerobot")  # isaac: Isaac-ported tasks and rsl_rl-style PPO on the same MJX trainer
-VIEWERS = ("none", "video", "live")
 
 
 @dataclass
@@ -71,21 +70,11 @@ def run_training(config: joshua_pb2.SystemConfig) -> TrainResult:
 
 
 def ppo_settings(ppo: joshua_pb2.PPOConfig):
-    """PPOConfig → PPOSettings: zero numbers and empty lists take the defaults; booleans, ent_coef,
-    max_grad_norm, target_kl, init_log_std and eval_envs are taken as written; `optional` fields
-    when set."""
+    """PPOConfig → PPOSettings: fields as written, unset ones the default (joshua/config/training.py
+    declares each default once; a finalized config has every field set already)."""
     from joshua.train.ppo.update import PPOSettings
 
-    literal = {"anneal_lr", "clip_vloss", "norm_adv", "normalize_observations", "shared_backbone", "ent_coef",
-               "max_grad_norm", "target_kl", "init_log_std", "eval_envs"}
-    values = {}
-    for f in fields(PPOSettings):
-        value = getattr(ppo, f.name)
-        if f.name == "hidden_sizes":
-            value = tuple(int(v) for v in value)
-        if ppo.HasField(f.name) if ppo.DESCRIPTOR.fields_by_name[f.name].has_presence else (f.name in literal or value):
-            values[f.name] = value
-    return PPOSettings(**values)
+    return ppo_values_from_message(ppo, PPOSettings)
 
 
 # The settings that fix the layout of the saved parameters and optimizer state.
@@ -93,9 +82,18 @@ LAYOUT_SETTINGS = ("hidden_sizes", "activation", "shared_backbone", "policy_dist
                    "flat_params")
 
 
-def check_resumable(metadata: dict[str, Any], cfg, resume: str) -> None:
-    """A checkpoint restores only into the layout it was saved with: name the setting that differs."""
+def check_resumable(metadata: dict[str, Any], cfg, resume: str, env=None) -> None:
+    """A checkpoint restores only into the task spec and layout it was saved with: name what differs."""
     from joshua.train.ppo.networks import OLDER_CHECKPOINT_NETWORK
+
+    if env is not None:
+        spec = env.metadata()
+        differ = [f"{name} {metadata.get(name)!r} (this run: {spec[name]!r})"
+                  for name in ("task", "observation_size", "action_size")
+                  if name in metadata and metadata[name] != spec[name]]
+        if differ:
+            raise ConfigError(f"ai.training.resume={resume}: the checkpoint does not fit this run; it has "
+                              f"{', '.join(differ)}; resume it with task={metadata.get('task')} or start a new run")
 
     saved = {**OLDER_CHECKPOINT_NETWORK, "flat_params": False, **metadata.get("ppo", {}), **metadata.get("network", {})}
     for name in LAYOUT_SETTINGS:
@@ -120,7 +118,7 @@ def _env_and_update(task: joshua_pb2.TaskConfig, cfg, mesh):
     from joshua.train.ppo.update import make_update
 
     # The run length only matters to the update through an annealed learning rate.
-    shape_cfg = cfg if cfg.anneal_lr else replace(cfg, total_timesteps=0, eval_envs=0)
+    shape_cfg = cfg if cfg.anneal_lr else replace(cfg, total_timesteps=1, eval_envs=0)
     key = (task.SerializeToString(deterministic=True), shape_cfg, tuple(d.id for d in mesh.devices.flat))
     if key not in _COMPILED:
         env = make_env(task)
@@ -163,9 +161,8 @@ def train_mjx(config: joshua_pb2.SystemConfig, tracker) -> TrainResult:
 
     state = init_train_state(env, cfg, int(tc.seed))
     if tc.resume:
-        source = ckpt.find_checkpoint(tc.resume)
-        check_resumable(ckpt.load_metadata(source), cfg, tc.resume)
-        state = ckpt.load_state(source, state)
+        source, state, _ = ckpt.load_checkpoint(tc.resume, state,
+                                                check=lambda meta: check_resumable(meta, cfg, tc.resume, env))
         log.info("resumed from %s at %d env steps (update %d)", source, int(state.env_steps), int(state.update))
     state = replicate(state, mesh)
     env_key = jax.random.fold_in(state.key, int(state.update))
@@ -179,7 +176,7 @@ def train_mjx(config: joshua_pb2.SystemConfig, tracker) -> TrainResult:
                     "network_init": cfg.network_init},
         "ppo": {f.name: getattr(cfg, f.name) for f in fields(cfg)},
         "seed": int(tc.seed),
-        "config": message_to_dict(config),
+        "config": message_to_dict(redact_config(config)),  # metadata.json is written: no secrets in it
     }
     eval_fn = None
     if cfg.eval_envs:
@@ -193,17 +190,18 @@ def train_mjx(config: joshua_pb2.SystemConfig, tracker) -> TrainResult:
             live = LiveViewer(env.mj_model)
         else:
             log.warning("viewer=live needs a display (DISPLAY is unset); rendering mp4 videos instead")
-    extra = json_format.MessageToDict(tc.extra) if tc.HasField("extra") else {}
-    max_seconds = float(extra.get("max_seconds", 0))  # wall-clock budget: stop early at a log point
+    max_seconds = float(tc.max_seconds)  # wall-clock budget: stop early at a log point
     recorder = None
     if videos_on:
         from joshua.train.video import make_recorder
 
-        recorder = make_recorder(env, net.apply, int(extra.get("video_steps", min(env.episode_length, 300))),
+        video_steps = tc.video_steps if tc.HasField("video_steps") else min(env.episode_length, 300)
+        recorder = make_recorder(env, net.apply, int(video_steps),
                                  cfg.squash)
 
     start_update, total = int(state.update), cfg.num_updates
-    log_every = max(1, int(tc.log_interval or 10))
+    log_every = max(1, int(tc.log_interval if tc.HasField("log_interval") else TRAINING_DEFAULTS["log_interval"][0]))
+    save_every = int(tc.save_interval if tc.HasField("save_interval") else TRAINING_DEFAULTS["save_interval"][0])
     history: list[dict[str, float]] = []
     videos: list[str] = []
     last_ckpt: Path | None = None
@@ -276,7 +274,7 @@ def train_mjx(config: joshua_pb2.SystemConfig, tracker) -> TrainResult:
             if out_of_time and not last:
                 log.warning("max_seconds %.0f reached after %d updates; stopping", max_seconds, done_updates)
                 last = True
-            if primary and ((tc.save_interval and done_updates % tc.save_interval == 0) or last):
+            if primary and ((save_every and done_updates % save_every == 0) or last):
                 last_ckpt = ckpt.save_checkpoint(run_dir, state, metadata)
             if recorder is not None and ((tc.video_interval and done_updates % tc.video_interval == 0) or last):
                 make_video(f"update_{done_updates:06d}")

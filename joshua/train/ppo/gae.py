@@ -7,7 +7,9 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
-ADVANTAGE_FORMS = ("gae", "vtrace")
+from joshua.config.training import ADVANTAGE_FORMS as ADVANTAGE_NAMES
+
+ADVANTAGE_FORMS = ADVANTAGE_NAMES
 FULL_UNROLL_MAX = 16  # recursions this short are unrolled (Brax's 5-step segments); longer ones stay a loop
 
 

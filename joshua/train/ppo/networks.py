@@ -14,13 +14,16 @@ import jax
 import jax.numpy as jnp
 from flax import struct
 
+from joshua.config import training as _names
+
+# keys: the names joshua/config/training.py accepts (a test keeps the two lists equal)
 ACTIVATIONS = {"relu": nn.relu, "tanh": nn.tanh, "elu": nn.elu, "swish": nn.swish, "gelu": nn.gelu}
 LOG_2PI_E = math.log(2 * math.pi * math.e)
-DISTRIBUTIONS = ("gaussian", "tanh_normal")
+DISTRIBUTIONS = _names.DISTRIBUTIONS
 MIN_STD = 0.001  # Brax's NormalTanhDistribution min_std
 
 
-INITS = ("orthogonal", "lecun_uniform")
+INITS = _names.NETWORK_INITS
 
 
 def _dense(size: int, gain: float, init: str = "orthogonal") -> nn.Dense:
@@ -126,7 +129,7 @@ def gaussian_entropy(log_std: jax.Array) -> jax.Array:
 
 
 # CleanRL's ± clip of normalised observations: the setting's default, and that of checkpoints older than it
-CLEANRL_OBS_CLIP = 10.0
+CLEANRL_OBS_CLIP = _names.CLEANRL_OBS_CLIP
 
 
 def observation_clip(obs_clip: float) -> float:

@@ -16,7 +16,9 @@ import jax
 import jax.numpy as jnp
 import optax
 
-SCHEDULES = ("constant", "adaptive")
+from joshua.config.training import LR_SCHEDULES
+
+SCHEDULES = LR_SCHEDULES
 DECREASE, INCREASE = 1.5, 1.5
 
 

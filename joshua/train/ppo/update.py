@@ -22,20 +22,13 @@ from jax.flatten_util import ravel_pytree
 from jax.sharding import Mesh, NamedSharding
 from jax.sharding import PartitionSpec as P
 
+from joshua.config.training import PPOValues, check_minibatches
 from joshua.envs.core import EnvState, MjxEnv
-from joshua.train.ppo.gae import ADVANTAGE_FORMS, compute_gae
+from joshua.train.ppo.gae import compute_gae
 from joshua.train.ppo.loss import KL_STAT, STATS, normalize_advantages, ppo_loss, segment_ppo_loss
-from joshua.train.ppo.networks import (
-    CLEANRL_OBS_CLIP,
-    DISTRIBUTIONS,
-    INITS,
-    ActorCritic,
-    Normalizer,
-    observation_clip,
-)
+from joshua.train.ppo.networks import ActorCritic, Normalizer, observation_clip
 from joshua.train.ppo.rollout import collect, episode_metrics
 from joshua.train.ppo.schedule import (
-    SCHEDULES,
     adaptive_learning_rate,
     current_learning_rate,
     injectable_adam,
@@ -46,71 +39,9 @@ AXIS = "d"
 
 
 @dataclass(frozen=True)
-class PPOSettings:
-    """PPOConfig with defaults applied (plain Python: static under jit)."""
-
-    num_envs: int = 2048
-    total_timesteps: int = 50_000_000
-    num_steps: int = 80
-    learning_rate: float = 3e-4
-    anneal_lr: bool = False
-    gamma: float = 0.99
-    gae_lambda: float = 0.95
-    update_epochs: int = 4
-    num_minibatches: int = 32
-    clip_coef: float = 0.2
-    clip_vloss: bool = False
-    ent_coef: float = 0.0
-    vf_coef: float = 0.5
-    max_grad_norm: float = 0.5
-    norm_adv: bool = True
-    normalize_observations: bool = True
-    reward_scale: float = 1.0
-    hidden_sizes: tuple[int, ...] = (256, 256)
-    activation: str = "relu"
-    target_kl: float = 0.0
-    init_log_std: float = 0.0
-    shared_backbone: bool = False
-    eval_envs: int = 0
-    lr_schedule: str = "constant"        # or "adaptive" (rsl_rl's KL-adaptive rate, joshua/train/ppo/schedule.py)
-    desired_kl: float = 0.01
-    min_learning_rate: float = 1e-5
-    max_learning_rate: float = 1e-2
-    norm_adv_batch: bool = False          # normalise advantages over the whole batch (rsl_rl), not per minibatch
-    adam_eps: float = 1e-5
-    segment_length: int = 0               # >0: Brax's scheme, GAE recomputed per minibatch on segments of this length
-    policy_distribution: str = "gaussian"  # or "tanh_normal" (Brax's policy, joshua/train/ppo/networks.py)
-    stacked_trunks: bool = True           # actor and critic trunks as one stacked MLP (networks.ActorCritic)
-    flat_params: bool = True              # the minibatch steps carry parameters as one flat vector
-    network_init: str = "orthogonal"      # or "lecun_uniform" (Brax's initial weights)
-    recompute_advantages: bool = False    # GAE again with the current value function before every epoch
-    advantage_form: str = "gae"           # or "vtrace" (Brax's policy advantage, joshua/train/ppo/gae.py)
-    obs_clip: float = CLEANRL_OBS_CLIP    # ± clip of normalised observations; ≤ 0: none (Brax)
-
-
-    def __post_init__(self) -> None:
-        if self.lr_schedule not in SCHEDULES:
-            raise ValueError(f"ai.training.ppo.lr_schedule {self.lr_schedule!r}: allowed {', '.join(SCHEDULES)}")
-        if self.lr_schedule == "adaptive" and self.anneal_lr:
-            raise ValueError("ai.training.ppo: anneal_lr and lr_schedule 'adaptive' exclude each other")
-        if self.policy_distribution not in DISTRIBUTIONS:
-            raise ValueError(f"ai.training.ppo.policy_distribution {self.policy_distribution!r}: allowed "
-                             f"{', '.join(DISTRIBUTIONS)}")
-        if self.advantage_form not in ADVANTAGE_FORMS:
-            raise ValueError(f"ai.training.ppo.advantage_form {self.advantage_form!r}: allowed "
-                             f"{', '.join(ADVANTAGE_FORMS)}")
-        if self.network_init not in INITS:
-            raise ValueError(f"ai.training.ppo.network_init {self.network_init!r}: allowed {', '.join(INITS)}")
-        if self.segment_length and self.num_steps % self.segment_length:
-            raise ValueError(f"ai.training.ppo.segment_length = {self.segment_length} must divide "
-                             f"num_steps = {self.num_steps}")
-        if self.recompute_advantages and (self.segment_length or self.norm_adv_batch):
-            raise ValueError("ai.training.ppo.recompute_advantages: per epoch with CleanRL's scheme only; "
-                             "segment_length > 0 recomputes per minibatch, norm_adv_batch normalises before "
-                             "the epochs")
-        if self.segment_length and self.norm_adv_batch:
-            raise ValueError("ai.training.ppo: norm_adv_batch needs advantages before the epochs; "
-                             "segment_length > 0 recomputes them per minibatch")
+class PPOSettings(PPOValues):
+    """PPOConfig with defaults applied (plain Python: static under jit). The fields, their defaults
+    and their allowed values are PPOValues' (joshua/config/training.py), declared there once."""
 
     @property
     def adaptive_lr(self) -> bool:
@@ -256,18 +187,11 @@ def make_update(env: MjxEnv, cfg: PPOSettings, mesh: Mesh, seeds: int = 0):
     of the metrics): the curves of several seeds for little more than one run's time, since one
     run's kernels are too small to fill a GPU."""
     n_dev = mesh.devices.size
-    if cfg.num_envs % n_dev:
-        raise ValueError(f"ai.training.ppo.num_envs = {cfg.num_envs} must be divisible by the {n_dev} devices")
+    check_minibatches(cfg, n_dev)
     local_envs = cfg.num_envs // n_dev
     segment = cfg.segment_length
     # the shuffled units: single steps, or (Brax) whole segments of `segment` steps
     local_batch = local_envs * (cfg.num_steps // segment if segment else cfg.num_steps)
-    if local_batch % cfg.num_minibatches:
-        unit = "num_steps / segment_length" if segment else "num_steps"
-        raise ValueError(
-            f"ai.training.ppo: num_envs/devices × {unit} = {local_batch} is not divisible by "
-            f"num_minibatches = {cfg.num_minibatches}"
-        )
     net = cfg.network(env.action_size)
     apply_fn = net.apply
     optimizer = make_optimizer(cfg)
