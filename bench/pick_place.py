@@ -145,7 +145,7 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--episodes", type=int, default=100)
     parser.add_argument("--plot-path", default="docs/pick_place_curve.png")
     parser.add_argument("override", nargs="*", help="Hydra overrides for train.py / eval.py")
-    args = parser.parse_args(argv)
+    args = parser.parse_intermixed_args(argv)
     {"train": train_part, "closed-loop": closed_loop_part, "plot": plot_part}[args.part](args)
 
 

@@ -32,6 +32,7 @@ ENTRY_CONFIG = {  # operation mode → Hydra entry config
     joshua_pb2.AI_INFERENCE: "infer",
     joshua_pb2.TRAINING: "train",
     joshua_pb2.DATA_COLLECTION: "record",
+    joshua_pb2.EVALUATION: "eval",
 }
 
 
@@ -53,10 +54,17 @@ def _run_recording(config: SystemConfig) -> object:
     return run_recording(config)
 
 
+def _run_evaluation(config: SystemConfig) -> object:
+    from joshua.evaluate import run_evaluation
+
+    return run_evaluation(config)
+
+
 RUNNERS: dict[int, Callable[[SystemConfig], object]] = {
     joshua_pb2.AI_INFERENCE: _run_inference,
     joshua_pb2.TRAINING: _run_training,
     joshua_pb2.DATA_COLLECTION: _run_recording,
+    joshua_pb2.EVALUATION: _run_evaluation,
 }
 
 

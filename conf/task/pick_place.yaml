@@ -14,7 +14,7 @@ physics_substeps: 10
 episode_length: 150
 auto_reset: fresh
 params: {relative_actions: true, action_scale: 0.1, success_threshold: 0.03, hold_s: 0.5, reach_threshold: 0.02}
-solver: {iterations: 4, ls_iterations: 8, eulerdamp: false}
+solver: {iterations: 4, ls_iterations: 8, eulerdamp: false, unroll_substeps: false}  # rolled: minutes less compile on a GPU
 observations:
   - {name: joint_positions}
   - {name: joint_velocities, params: {scale: 0.1}}

@@ -20,7 +20,7 @@ DEFAULT_FRAME_GAP_POLICY = "mark"
 DEFAULT_ON_INTERRUPT = "discard"
 FRAME_GAP_POLICIES = ("mark", "discard")
 ON_INTERRUPT = ("discard", "save")
-TELEOPS = ("", "scripted", "keyboard")
+TELEOPS = ("", "scripted", "keyboard", "ee_keyboard", "expert")  # joshua/ros/teleop.py builds each
 VIDEO_CODECS = ("", "libsvtav1", "h264", "hevc", "libaom-av1", "auto")
 CLOUD_URL = re.compile(r"^[a-z][a-z0-9+.-]*://.+")
 

@@ -116,6 +116,8 @@ class ObservationBuilder:
 
         if name == "target":
             return self._extra(obs, "target_position", 3)
+        if name == "object" and "object_pose" in obs.extras:  # the sim's box pose: position first
+            return self._extra(obs, "object_pose", 7)[:3]
         if name in obs.extras:
             return np.asarray(obs.extras[name], dtype=np.float64)[:3]
         model, data = self._kinematics(q)
@@ -200,6 +202,9 @@ class PPOPolicyModel(ModelBase):
         self.ctrl_lower = np.asarray(self.metadata["ctrl_lower"])
         self.ctrl_upper = np.asarray(self.metadata["ctrl_upper"])
         self.torque = self.metadata.get("action_mode") == "torque"
+        # arm joints trained with steps from their measured position (pick_place): command = q + scale·a
+        self.relative = np.asarray(self.metadata.get("action_relative") or [False] * len(self.center), bool)
+        self._joints = np.zeros(len(self.center))
         if self.action_dim and self.action_dim != len(self.center):
             raise ValueError(
                 f"ai.model.action_dim = {self.action_dim} but the policy in {path} outputs {len(self.center)} actions"
@@ -210,6 +215,8 @@ class PPOPolicyModel(ModelBase):
                  self.builder.size, len(self.center), self.metadata.get("env_steps"))
 
     def handle_input(self, observation: Observation) -> dict:
+        if self.relative.any():
+            self._joints = self.builder.joints(observation, observation.joint_positions)
         return {"obs": self.builder(observation)}
 
     def preprocess_input(self, raw_input: dict) -> np.ndarray:
@@ -224,5 +231,6 @@ class PPOPolicyModel(ModelBase):
         action = np.clip(raw_output, -1.0, 1.0)
         if self.torque:
             return {"actions": action, "policy_action": action}
-        command = np.clip(self.center + self.scale * action, self.ctrl_lower, self.ctrl_upper)
+        center = np.where(self.relative, self._joints, self.center)
+        command = np.clip(center + self.scale * action, self.ctrl_lower, self.ctrl_upper)
         return {"actions": self.clip(command), "policy_action": action}

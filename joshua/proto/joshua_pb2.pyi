@@ -15,6 +15,7 @@ class OperationMode(int, metaclass=_enum_type_wrapper.EnumTypeWrapper):
     TRAINING: _ClassVar[OperationMode]
     DATA_COLLECTION: _ClassVar[OperationMode]
     TELEOPERATION: _ClassVar[OperationMode]
+    EVALUATION: _ClassVar[OperationMode]
 
 class ModelType(int, metaclass=_enum_type_wrapper.EnumTypeWrapper):
     __slots__ = ()
@@ -28,6 +29,7 @@ AI_INFERENCE: OperationMode
 TRAINING: OperationMode
 DATA_COLLECTION: OperationMode
 TELEOPERATION: OperationMode
+EVALUATION: OperationMode
 UNKNOWN_MODEL: ModelType
 RANDOM_NOISE: ModelType
 SMOL_VLA: ModelType
@@ -87,18 +89,28 @@ class RobotConfig(_message.Message):
     def __init__(self, name: _Optional[str] = ..., joints: _Optional[_Iterable[_Union[JointConfig, _Mapping]]] = ..., cameras: _Optional[_Iterable[_Union[CameraConfig, _Mapping]]] = ..., joint_state_topic: _Optional[str] = ..., command_topic: _Optional[str] = ..., mjcf: _Optional[str] = ..., sim: _Optional[_Union[SimConfig, _Mapping]] = ...) -> None: ...
 
 class SimConfig(_message.Message):
-    __slots__ = ("target_topic", "target_period_s", "target_low", "target_high", "seed")
+    __slots__ = ("target_topic", "target_period_s", "target_low", "target_high", "seed", "episode_task", "object_topic", "episode_topic", "reset_service", "episode_s")
     TARGET_TOPIC_FIELD_NUMBER: _ClassVar[int]
     TARGET_PERIOD_S_FIELD_NUMBER: _ClassVar[int]
     TARGET_LOW_FIELD_NUMBER: _ClassVar[int]
     TARGET_HIGH_FIELD_NUMBER: _ClassVar[int]
     SEED_FIELD_NUMBER: _ClassVar[int]
+    EPISODE_TASK_FIELD_NUMBER: _ClassVar[int]
+    OBJECT_TOPIC_FIELD_NUMBER: _ClassVar[int]
+    EPISODE_TOPIC_FIELD_NUMBER: _ClassVar[int]
+    RESET_SERVICE_FIELD_NUMBER: _ClassVar[int]
+    EPISODE_S_FIELD_NUMBER: _ClassVar[int]
     target_topic: str
     target_period_s: float
     target_low: _containers.RepeatedScalarFieldContainer[float]
     target_high: _containers.RepeatedScalarFieldContainer[float]
     seed: int
-    def __init__(self, target_topic: _Optional[str] = ..., target_period_s: _Optional[float] = ..., target_low: _Optional[_Iterable[float]] = ..., target_high: _Optional[_Iterable[float]] = ..., seed: _Optional[int] = ...) -> None: ...
+    episode_task: str
+    object_topic: str
+    episode_topic: str
+    reset_service: str
+    episode_s: float
+    def __init__(self, target_topic: _Optional[str] = ..., target_period_s: _Optional[float] = ..., target_low: _Optional[_Iterable[float]] = ..., target_high: _Optional[_Iterable[float]] = ..., seed: _Optional[int] = ..., episode_task: _Optional[str] = ..., object_topic: _Optional[str] = ..., episode_topic: _Optional[str] = ..., reset_service: _Optional[str] = ..., episode_s: _Optional[float] = ...) -> None: ...
 
 class QosConfig(_message.Message):
     __slots__ = ("reliability", "durability", "depth")
@@ -586,17 +598,31 @@ class DataStoreConfig(_message.Message):
     reset_timeout_s: float
     def __init__(self, base_path: _Optional[str] = ..., format: _Optional[_Union[DataStoreConfig.Format, str]] = ..., episode_index: _Optional[bool] = ..., metadata: _Optional[_Mapping[str, str]] = ..., storage: _Optional[_Union[DataStoreConfig.Storage, _Mapping]] = ..., repo_id: _Optional[str] = ..., fps: _Optional[float] = ..., episode_time_s: _Optional[float] = ..., num_episodes: _Optional[int] = ..., reset_time_s: _Optional[float] = ..., auto_start: _Optional[bool] = ..., control_topic: _Optional[str] = ..., teleop: _Optional[str] = ..., video_codec: _Optional[str] = ..., use_images: _Optional[bool] = ..., max_input_age_ms: _Optional[float] = ..., upload_retries: _Optional[int] = ..., max_frame_gap_s: _Optional[float] = ..., frame_gap_policy: _Optional[str] = ..., on_interrupt: _Optional[str] = ..., episode_info_topic: _Optional[str] = ..., discard_failed: _Optional[bool] = ..., reset_service: _Optional[str] = ..., reset_timeout_s: _Optional[float] = ...) -> None: ...
 
+class EvaluationConfig(_message.Message):
+    __slots__ = ("episodes", "seed", "videos", "ready_timeout_s")
+    EPISODES_FIELD_NUMBER: _ClassVar[int]
+    SEED_FIELD_NUMBER: _ClassVar[int]
+    VIDEOS_FIELD_NUMBER: _ClassVar[int]
+    READY_TIMEOUT_S_FIELD_NUMBER: _ClassVar[int]
+    episodes: int
+    seed: int
+    videos: int
+    ready_timeout_s: float
+    def __init__(self, episodes: _Optional[int] = ..., seed: _Optional[int] = ..., videos: _Optional[int] = ..., ready_timeout_s: _Optional[float] = ...) -> None: ...
+
 class AIConfig(_message.Message):
-    __slots__ = ("model", "training", "data_store", "tracking")
+    __slots__ = ("model", "training", "data_store", "tracking", "evaluation")
     MODEL_FIELD_NUMBER: _ClassVar[int]
     TRAINING_FIELD_NUMBER: _ClassVar[int]
     DATA_STORE_FIELD_NUMBER: _ClassVar[int]
     TRACKING_FIELD_NUMBER: _ClassVar[int]
+    EVALUATION_FIELD_NUMBER: _ClassVar[int]
     model: ModelConfig
     training: TrainingConfig
     data_store: DataStoreConfig
     tracking: TrackingConfig
-    def __init__(self, model: _Optional[_Union[ModelConfig, _Mapping]] = ..., training: _Optional[_Union[TrainingConfig, _Mapping]] = ..., data_store: _Optional[_Union[DataStoreConfig, _Mapping]] = ..., tracking: _Optional[_Union[TrackingConfig, _Mapping]] = ...) -> None: ...
+    evaluation: EvaluationConfig
+    def __init__(self, model: _Optional[_Union[ModelConfig, _Mapping]] = ..., training: _Optional[_Union[TrainingConfig, _Mapping]] = ..., data_store: _Optional[_Union[DataStoreConfig, _Mapping]] = ..., tracking: _Optional[_Union[TrackingConfig, _Mapping]] = ..., evaluation: _Optional[_Union[EvaluationConfig, _Mapping]] = ...) -> None: ...
 
 class RunConfig(_message.Message):
     __slots__ = ("name", "output_dir", "duration_s", "dry_run", "max_cycles", "with_sim", "log_level")

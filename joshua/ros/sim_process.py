@@ -23,7 +23,7 @@ log = logging.getLogger("joshua.ros.sim")
 class SimProcess:
     """The simulated robot in its own process (its physics/rendering never steals this one's GIL)."""
 
-    def __init__(self, config: joshua_pb2.SystemConfig, *, video: bool = True):
+    def __init__(self, config: joshua_pb2.SystemConfig, *, video: bool = True, video_seconds: float = 0.0):
         from joshua.config import save_pbtxt
 
         out = (
@@ -45,6 +45,8 @@ class SimProcess:
         ]
         if video and config.run.output_dir:
             command += ["--video", str(out / "sim_front.mp4")]
+            if video_seconds:
+                command += ["--video-seconds", f"{video_seconds:g}"]
         self.log_path = out / "sim_robot.log"
         self._log = open(self.log_path, "w")  # noqa: SIM115 - closed in stop()
         log.info("starting the simulated robot (python -m joshua.ros.sim_robot; log: %s)", self.log_path)

@@ -355,9 +355,51 @@ class SimRobotNode(_Node):
             log.info("goal marker on %s%s", sim_cfg.target_topic,
                      f", moved every {self._goal_period:g} s" if self._goal_period else "")
         self.goals_set = 0
+        self.episodes = None
+        self._sim_time = 0.0
+        if sim_cfg.episode_task:
+            self._start_episodes(sim_cfg)
         self._thread = threading.Thread(target=self._run, name="sim-physics", daemon=True)
         if start:
             self._thread.start()
+
+    # -- task episodes (pick_place): box + goal per episode, success judged by the task's rule --
+
+    def _start_episodes(self, sim_cfg: joshua_pb2.SimConfig) -> None:
+        import json
+
+        from std_msgs.msg import Float64MultiArray, String
+        from std_srvs.srv import Trigger
+
+        from joshua.control.episodes import TaskEpisodes
+
+        self.episodes = TaskEpisodes(self.sim, sim_cfg.episode_task, seed=int(sim_cfg.seed), episode_s=sim_cfg.episode_s)
+        self._object_pub = (self.create_publisher(Float64MultiArray, sim_cfg.object_topic, rosqos.sensor_publisher_qos(1))
+                            if sim_cfg.object_topic else None)
+        self._episode_pub = (self.create_publisher(String, sim_cfg.episode_topic, rosqos.command_qos())
+                             if sim_cfg.episode_topic else None)
+        self._episode_msg, self._json = String, json
+        self._last_state = None
+        if sim_cfg.reset_service:
+            self.create_service(Trigger, sim_cfg.reset_service, self._on_reset)
+        with self._lock:
+            self._publish_episode(self.episodes.reset(self._sim_time))
+        log.info("episodes of %s: %.1f s each, box on %s, status on %s, reset by %s", sim_cfg.episode_task,
+                 self.episodes.episode_s, sim_cfg.object_topic or "-", sim_cfg.episode_topic or "-",
+                 sim_cfg.reset_service or "-")
+
+    def _on_reset(self, request: Any, response: Any) -> Any:
+        with self._lock:
+            self._trajectory = None
+            status = self.episodes.reset(self._sim_time)
+        self._publish_episode(status)
+        response.success, response.message = True, self._json.dumps(status.as_dict())
+        return response
+
+    def _publish_episode(self, status: Any) -> None:
+        if self._episode_pub is not None and status is not None:
+            self._episode_pub.publish(self._episode_msg(data=self._json.dumps(status.as_dict())))
+            self._last_state = (status.episode, status.state)
 
     # -- commands (executor thread) ------------------------------------------------------------
 
@@ -464,6 +506,9 @@ class SimRobotNode(_Node):
                     if n > 0:
                         sim.step(n)
                         steps += n
+                    self._sim_time = steps * dt
+                    episode = self.episodes.update(self._sim_time) if self.episodes is not None else None
+                    box = self.episodes.box() if episode is not None else None
                     positions, velocities, efforts = sim.positions(), sim.velocities(), sim.efforts()
                     goal = sim.goal() if self._goal_pub is not None else None
                 stamp = time.time()
@@ -472,6 +517,13 @@ class SimRobotNode(_Node):
                 )
                 if goal is not None:
                     self._goal_pub.publish(rosio.array_to_point_msg(goal, stamp=stamp))
+                if box is not None:
+                    if self._object_pub is not None:
+                        from std_msgs.msg import Float64MultiArray
+
+                        self._object_pub.publish(Float64MultiArray(data=box.tolist()))
+                    if (episode.episode, episode.state) != self._last_state:  # a verdict: published once
+                        self._publish_episode(episode)
                 self.ready.set()
                 for cam in self.cameras:
                     if now < next_frame[cam.name]:

@@ -22,6 +22,7 @@ from collections.abc import Callable
 
 import numpy as np
 
+from joshua.data.settings import TELEOPS
 from joshua.proto import joshua_pb2
 from joshua.ros import transport
 
@@ -109,6 +110,139 @@ class KeyboardTeleop(_Teleop):
         return True
 
 
+class _ArmState:
+    """The newest joint state, box pose, goal and episode from the sim robot's topics."""
+
+    def __init__(self, node, config: joshua_pb2.SystemConfig):
+        from geometry_msgs.msg import PointStamped
+        from rclpy.qos import qos_profile_sensor_data
+        from sensor_msgs.msg import JointState
+        from std_msgs.msg import Float64MultiArray, String
+
+        from joshua.ros import io as rosio
+
+        self.names = [j.name for j in config.robot.joints]
+        self.q = self.box = self.goal = None
+        self.episode = -1
+        sim = config.robot.sim
+        node.create_subscription(JointState, config.robot.joint_state_topic or "/joint_states",
+                                 lambda m: setattr(self, "q", rosio.joint_state_to_arrays(m, self.names).positions),
+                                 qos_profile_sensor_data)
+        if sim.object_topic:
+            node.create_subscription(Float64MultiArray, sim.object_topic,
+                                     lambda m: setattr(self, "box", np.asarray(m.data, np.float64)), qos_profile_sensor_data)
+        if sim.target_topic:
+            node.create_subscription(PointStamped, sim.target_topic,
+                                     lambda m: setattr(self, "goal", rosio.point_msg_to_array(m)), qos_profile_sensor_data)
+        if sim.episode_topic:
+            import json
+
+            node.create_subscription(String, sim.episode_topic,
+                                     lambda m: setattr(self, "episode", int(json.loads(m.data)["episode"])), 10)
+
+
+def _arm_model(config: joshua_pb2.SystemConfig):
+    import mujoco
+
+    from joshua.envs.core import resolve_mjcf
+
+    return mujoco.MjModel.from_xml_path(str(resolve_mjcf(config.robot.mjcf or "joshua/envs/assets/sim_arm.xml")))
+
+
+class ExpertTeleop(_Teleop):
+    """The scripted pick-and-place expert (joshua/control/expert.py) as a teleoperator: it reads the
+    sim robot's joint state, box pose and goal, restarts with every new episode, and publishes its
+    joint targets on robot.command_topic exactly as a person's teleop would."""
+
+    def __init__(self, config: joshua_pb2.SystemConfig, rate_hz: float = DEFAULT_RATE_HZ, seed: int = 0):
+        from joshua.control.expert import PickPlaceExpert
+
+        super().__init__(config, "expert_teleop", rate_hz)
+        if not (config.robot.sim.object_topic and config.robot.sim.target_topic):
+            raise ValueError("the expert teleop needs robot.sim.object_topic and robot.sim.target_topic "
+                             "(robot=sim_arm_pick_place)")
+        self.state = _ArmState(self.node, config)
+        self.expert = PickPlaceExpert(_arm_model(config), 1.0 / rate_hz)
+        self.seed, self._episode = seed, None
+
+    def target(self, t: float) -> np.ndarray:
+        st = self.state
+        if st.q is None or st.box is None or st.goal is None:
+            return self.home
+        if st.episode != self._episode:  # a new episode: a fresh plan (its noise seeded by the episode)
+            self._episode = st.episode
+            self.expert.reset(self.seed + max(st.episode, 0))
+        return self.expert.act(st.q, st.box[:3], st.box[3:7], st.goal)
+
+
+class EndEffectorTeleop(_Teleop):
+    """Cartesian keyboard teleop: keys move the gripper in x/y/z and yaw, IK (joshua/control/ik.py)
+    turns that into joint targets inside the joint limits, at most `max_joint_step` rad per key.
+    The fingers point down; g/h close and open the gripper."""
+
+    HELP = ("end-effector teleop: w/s +x/−x  a/d +y/−y  r/f up/down  q/e yaw  g close  h open  0 home  "
+            "(steps of {step:.0f} mm / {yaw:.0f}°)")
+    KEYS = {"w": (0, 1), "s": (0, -1), "a": (1, 1), "d": (1, -1), "r": (2, 1), "f": (2, -1)}
+
+    def __init__(self, config: joshua_pb2.SystemConfig, rate_hz: float = DEFAULT_RATE_HZ, step_m: float = 0.01,
+                 yaw_step: float = 0.1, max_joint_step: float = 0.3):
+        from joshua.control.ik import ArmIK
+
+        super().__init__(config, "ee_teleop", rate_hz)
+        names = [j.name for j in config.robot.joints]
+        self.arm = [n for n in names if n != "gripper"]
+        self.grip = names.index("gripper") if "gripper" in names else -1
+        self.ik = ArmIK(_arm_model(config), self.arm)
+        self.step_m, self.yaw_step, self.max_joint_step = step_m, yaw_step, max_joint_step
+        self._lock = threading.Lock()
+        self.q = self.home.copy()
+        self.ee, rot = self.ik.site_pose(self.q[: len(self.arm)])
+        self.yaw = float(np.arctan2(-rot[0, 1], rot[1, 1]))
+        self.last_error = 0.0
+
+    def help(self) -> str:
+        return self.HELP.format(step=self.step_m * 1e3, yaw=np.degrees(self.yaw_step))
+
+    def target(self, t: float) -> np.ndarray:
+        with self._lock:
+            return self.q.copy()
+
+    def move(self, delta_xyz: np.ndarray, delta_yaw: float = 0.0) -> float:
+        """Step the gripper by delta (m, world frame) and yaw (rad); returns the IK's remaining error."""
+        from joshua.control.ik import down_rotation
+
+        with self._lock:
+            n = len(self.arm)
+            goal, yaw = self.ee + np.asarray(delta_xyz, np.float64), self.yaw + delta_yaw
+            q, err = self.ik.solve(self.q[:n], goal, down_rotation(yaw))
+            step = np.clip(q - self.q[:n], -self.max_joint_step, self.max_joint_step)  # no jumps through a singularity
+            self.q[:n] = np.clip(self.q[:n] + step, self.lower[:n], self.upper[:n])
+            self.ee, _ = self.ik.site_pose(self.q[:n])
+            self.yaw, self.last_error = yaw, float(np.linalg.norm(self.ee - goal))
+            return self.last_error
+
+    def handle_key(self, key: str) -> bool:
+        if key in self.KEYS:
+            axis, sign = self.KEYS[key]
+            delta = np.zeros(3)
+            delta[axis] = sign * self.step_m
+            self.move(delta)
+        elif key in "qe":
+            self.move(np.zeros(3), self.yaw_step if key == "q" else -self.yaw_step)
+        elif key in "gh" and self.grip >= 0:
+            with self._lock:
+                self.q[self.grip] = self.lower[self.grip] if key == "g" else self.upper[self.grip]
+        elif key == "0":
+            with self._lock:
+                self.q = self.home.copy()
+                self.ee, _ = self.ik.site_pose(self.q[: len(self.arm)])
+        else:
+            return False
+        log.info("gripper at x %.3f y %.3f z %.3f yaw %+.0f°, %s", *self.ee, np.degrees(self.yaw),
+                 "closed" if self.grip >= 0 and self.q[self.grip] <= self.lower[self.grip] else "open")
+        return True
+
+
 def make_teleop(config: joshua_pb2.SystemConfig) -> _Teleop | None:
     """The teleoperator data_store.teleop names ("" = an external one: nothing started here)."""
     kind = config.ai.data_store.teleop
@@ -118,6 +252,12 @@ def make_teleop(config: joshua_pb2.SystemConfig) -> _Teleop | None:
     if kind == "keyboard":
         log.info(KeyboardTeleop.HELP)
         return KeyboardTeleop(config, rate)
+    if kind == "ee_keyboard":
+        teleop = EndEffectorTeleop(config, rate)
+        log.info(teleop.help())
+        return teleop
+    if kind == "expert":
+        return ExpertTeleop(config, rate)
     return None
 
 
@@ -171,7 +311,7 @@ class TerminalKeys:
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description="Drive the robot from a script or the keyboard.")
-    parser.add_argument("kind", choices=["scripted", "keyboard"])
+    parser.add_argument("kind", choices=[t for t in TELEOPS if t])
     parser.add_argument("--config", help="SystemConfig .pbtxt (default: conf/record.yaml's robot)")
     parser.add_argument("--rate", type=float, default=DEFAULT_RATE_HZ, help="publish rate (Hz)")
     parser.add_argument("--duration", type=float, default=0.0, help="seconds to run (0 = until Ctrl-C)")
@@ -190,10 +330,10 @@ def main(argv: list[str] | None = None) -> int:
         config = compose_system_config("record")
     transport.configure()
     rclpy.init()
-    teleop = ScriptedTeleop(config, args.rate) if args.kind == "scripted" else KeyboardTeleop(config, args.rate)
-    if args.kind == "keyboard":
-        log.info(KeyboardTeleop.HELP)
-    keys = TerminalKeys([teleop.handle_key] if isinstance(teleop, KeyboardTeleop) else [])
+    config.ai.data_store.teleop = args.kind
+    config.ai.data_store.fps = args.rate
+    teleop = make_teleop(config)
+    keys = TerminalKeys([teleop.handle_key] if hasattr(teleop, "handle_key") else [])
     try:
         with keys:
             if args.duration:

@@ -234,6 +234,7 @@ def train_mjx(config: joshua_pb2.SystemConfig, tracker) -> TrainResult:
         bar = progress.add_task(f"ppo {tc.task.name}", total=total, completed=start_update, status="compiling")
         t_log, steps_log = time.perf_counter(), int(state.env_steps)
         t_start, steps_start = t_log, steps_log
+        t_wall = t_log
         for u in range(start_update, total):
             state, env_state, metrics = update(state, env_state)
             done_updates = u + 1
@@ -251,6 +252,7 @@ def train_mjx(config: joshua_pb2.SystemConfig, tracker) -> TrainResult:
                     m.update(_scalar_dict(eval_fn(state.params, state.normalizer, ek)))
                     t_log = time.perf_counter()  # evaluation time is not training time
                 m["env_steps"] = float(steps)
+                m["wall_s"] = now - t_wall  # since the run started, compile included: time to a result
                 # the adaptive schedule reports its own (stateful) rate
                 m.setdefault("learning_rate", cfg.learning_rate * ((1 - done_updates / total) if cfg.anneal_lr else 1.0))
                 history.append(m)
