@@ -27,7 +27,9 @@ backend:
   ent_coef: null
   vf_coef: null
   max_grad_norm: null           # 0 = no clipping
+  adam_eps: null
   norm_adv: null
+  norm_adv_batch: null          # true: advantages normalised over the whole batch (rsl_rl), not per minibatch
   normalize_observations: null
   reward_scale: null
   hidden_sizes: null

@@ -135,8 +135,7 @@ def _check_value(name: str, value: Any, allowed: Range | tuple[str, ...] | None,
     where = f"{path}.{name}"
     if isinstance(allowed, tuple):
         if value not in allowed:
-            raise ConfigError(f"{where} = {value!r}: not one of the allowed values{closest(str(value), list(allowed))}; "
-                              f"allowed: {', '.join(allowed)}")
+            raise ConfigError(f"{where} {value!r}: allowed {', '.join(allowed)}{closest(str(value), list(allowed))}")
     elif isinstance(value, tuple):
         if not value:
             raise ConfigError(f"{where} is empty: give at least one layer width (each {allowed})")
@@ -252,3 +251,29 @@ def validate_training(config: joshua_pb2.SystemConfig) -> None:
         ppo_values_from_message(tc.ppo)  # PPOValues.__post_init__ checks every value and combination
     if backend == "lerobot":
         _check_message(tc.lerobot, LEROBOT_DEFAULTS, "ai.training.lerobot")
+
+
+def defaults_table() -> str:
+    """The Markdown table of every PPO setting, its default and its allowed values (docs/training.md
+    embeds it; a test keeps the two equal)."""
+    lines = ["| setting | default | allowed | meaning |", "| --- | --- | --- | --- |"]
+    for f in fields(PPOValues):
+        allowed = f.metadata["allowed"]
+        if isinstance(allowed, tuple):
+            allowed_text = ", ".join(allowed)
+        elif allowed is None:
+            allowed_text = "true, false"
+        else:
+            allowed_text = str(allowed) + (" (each)" if f.name == "hidden_sizes" else "")
+        default = list(f.default) if isinstance(f.default, tuple) else f.default
+        default_text = str(default).lower() if isinstance(default, bool) else f"{default}"
+        lines.append(f"| `backend.{f.name}` | {default_text} | {allowed_text} | {f.metadata['doc']} |")
+    for name, (default, allowed) in TRAINING_DEFAULTS.items():
+        lines.append(f"| `ai.training.{name}` | {default} | {allowed} | |")
+    for name, (default, allowed) in LEROBOT_DEFAULTS.items():
+        lines.append(f"| `ai.training.lerobot.{name}` | {default} | {allowed} | |")
+    return "\n".join(lines) + "\n"
+
+
+if __name__ == "__main__":
+    print(defaults_table(), end="")
