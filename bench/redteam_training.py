@@ -263,7 +263,7 @@ def edited_copy(workdir: Path, ctx: dict) -> Outcome:
     copy = workdir / "edited.pbtxt"
     copy.write_text((ctx["base"] / "system_config.pbtxt").read_text().replace("seed: 0", "seed: 5"))
     code, out, secs = run("train.py", "--config", str(copy), cwd=workdir)
-    new = [p.parent.relative_to(workdir) for p in (workdir / "outputs").rglob("system_config.pbtxt")]
+    new = [str(p.parent.relative_to(workdir)) for p in (workdir / "outputs").rglob("system_config.pbtxt")]
     same = snapshot(ctx["base"]) == before
     return Outcome(f"original {'untouched' if same else 'CHANGED'}; new run dir {new}", code, secs)
 
@@ -376,6 +376,7 @@ def main(argv: list[str] | None = None) -> int:
             except subprocess.TimeoutExpired as err:
                 outcome = Outcome(f"timed out after {err.timeout:.0f} s", -1)
             ok = case.check(outcome)
+            outcome.outcome = outcome.outcome.replace(str(root), "<tmp>")
             row = {"group": case.group, "name": case.name, "bad_input": case.bad_input, **asdict(outcome),
                    "expect": case.expect, "ok": ok}
             rows.append(row)
