@@ -10,6 +10,7 @@ learning curve.
     python bench/pick_place.py train --seeds 0,1,2 --out outputs/bench_pick_place     # GPU
     python bench/pick_place.py closed-loop --checkpoint <run>/checkpoints/best --episodes 100
     python bench/pick_place.py plot --out outputs/bench_pick_place
+    python bench/pick_place.py strip --checkpoint <run>/checkpoints/best --plot-path docs/pick_place_strip.png
 """
 
 from __future__ import annotations
@@ -18,6 +19,7 @@ import argparse
 import datetime
 import json
 import logging
+import os
 import platform
 import sys
 import time
@@ -92,18 +94,23 @@ def train_part(args: argparse.Namespace) -> None:
 
 
 def closed_loop_part(args: argparse.Namespace) -> None:
-    from joshua.evaluate import main as eval_main
+    """`python eval.py` on the checkpoint: the ROS 2 node against the sim robot's episodes."""
+    import subprocess
 
-    summary_path = Path(args.out) / "closed_loop.json"
-    rc = eval_main(["model=ppo_policy", f"ai.model.checkpoint={args.checkpoint}", "robot=sim_arm_pick_place",
-                    f"eval.episodes={args.episodes}", f"eval.summary={summary_path}", *args.override])
-    summary = json.loads(summary_path.read_text())
+    run_dir = Path(args.out) / "closed_loop"
+    command = [sys.executable, "eval.py", "model=ppo_pick_place", f"ai.model.checkpoint={args.checkpoint}",
+               f"ai.evaluation.episodes={args.episodes}", f"hydra.run.dir={run_dir}", *args.override]
+    log.info("%s", " ".join(command))
+    rc = subprocess.call(command, cwd=Path(__file__).resolve().parents[1])
+    summary = json.loads((run_dir / "eval_summary.json").read_text())
     merge_results(Path(args.results), {
         "closed_loop_success": summary["success_rate"],
         "closed_loop_ci95": summary["success_ci95"],
         "closed_loop_episodes": summary["episodes"],
-        "closed_loop_device": f"cpu ({platform.processor() or 'x86_64'}), ROS 2 node + MuJoCo sim robot",
-        "closed_loop_latency_ms": summary.get("latency_ms"),
+        "closed_loop_device": f"cpu ({os.cpu_count()} cores): ROS 2 inference node + MuJoCo sim robot, real time",
+        "closed_loop_latency_p50_ms": summary.get("latency_p50_ms"),
+        "closed_loop_latency_p99_ms": summary.get("latency_p99_ms"),
+        "closed_loop_time_to_success_s": summary.get("time_to_success_s_median"),
         "closed_loop_date": datetime.date.today().isoformat(),
     })
     if rc:
@@ -134,19 +141,55 @@ def plot_part(args: argparse.Namespace) -> None:
     log.info("plot: %s", args.plot_path)
 
 
+def strip_part(args: argparse.Namespace) -> None:
+    """A frame strip of one episode of the policy on the MuJoCo C sim (no ROS: the picture only)."""
+    import numpy as np
+    from PIL import Image
+
+    from joshua.control.episodes import TaskEpisodes
+    from joshua.models import ModelConfig, ModelType, build_model
+    from joshua.models.observation import Observation
+    from joshua.ros.sim_robot import SimRobot
+    from joshua.ros.sim_robot import DEFAULT_MJCF
+
+    names = ["shoulder_pan", "shoulder_lift", "elbow", "wrist_1", "wrist_2", "wrist_3", "gripper"]
+    sim = SimRobot(DEFAULT_MJCF, names)
+    episodes = TaskEpisodes(sim, "pick_place", seed=args.seed)
+    model = build_model(ModelConfig(type=ModelType.PPO_POLICY, checkpoint=args.checkpoint, action_dim=7))
+    status = episodes.reset(0.0, seed=args.seed)
+    renderer = sim.make_renderer(240, 240)
+    substeps = round(0.04 / sim.timestep)
+    frames, t = [], 0.0
+    for step in range(int(episodes.episode_s / 0.04)):
+        obs = Observation(joint_names=names, joint_positions=sim.positions(), joint_velocities=sim.velocities(),
+                          extras={"target_position": np.asarray(status.goal), "object_pose": episodes.box()})
+        sim.set_targets(model.forward(obs)["actions"])
+        sim.step(substeps)
+        t += substeps * sim.timestep
+        status = episodes.update(t)
+        if status.time_to_success_s is None or t < status.time_to_success_s + 0.2:  # up to the placement
+            frames.append(sim.render(renderer, "front"))
+    picks = np.linspace(0, len(frames) - 1, args.frames).round().astype(int)
+    Image.fromarray(np.concatenate([frames[i] for i in picks], axis=1)).save(args.plot_path)
+    log.info("episode seed %d: %s (box %.3f m from the goal); strip %s", args.seed, status.state, status.distance,
+             args.plot_path)
+
+
 def main(argv: list[str] | None = None) -> None:
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s: %(message)s")
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("part", choices=("train", "closed-loop", "plot"))
+    parser.add_argument("part", choices=("train", "closed-loop", "plot", "strip"))
     parser.add_argument("--seeds", default="0,1,2")
     parser.add_argument("--out", default="outputs/bench_pick_place")
     parser.add_argument("--results", default=str(RESULTS))
     parser.add_argument("--checkpoint", default="", help="closed-loop: the policy (a run dir or checkpoint dir)")
     parser.add_argument("--episodes", type=int, default=100)
     parser.add_argument("--plot-path", default="docs/pick_place_curve.png")
+    parser.add_argument("--seed", type=int, default=3, help="strip: the episode's seed")
+    parser.add_argument("--frames", type=int, default=8, help="strip: frames from the start to the placement")
     parser.add_argument("override", nargs="*", help="Hydra overrides for train.py / eval.py")
     args = parser.parse_intermixed_args(argv)
-    {"train": train_part, "closed-loop": closed_loop_part, "plot": plot_part}[args.part](args)
+    {"train": train_part, "closed-loop": closed_loop_part, "plot": plot_part, "strip": strip_part}[args.part](args)
 
 
 if __name__ == "__main__":

@@ -22,7 +22,7 @@ ai:
     ready_timeout_s: 120       # model load (SmolVLA on a CPU takes ~30 s)
 
 tracking:
-  experiment: eval_${robot.sim.episode_task}
+  experiment: eval_${oc.select:robot.sim.episode_task,sim}
 
 run:
   name: eval

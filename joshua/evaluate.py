@@ -26,7 +26,7 @@ import time
 from pathlib import Path
 from typing import Any
 
-from joshua.config import ConfigError, save_pbtxt
+from joshua.config import save_pbtxt
 from joshua.proto import joshua_pb2
 
 log = logging.getLogger(__name__)
@@ -43,16 +43,6 @@ def wilson_interval(successes: int, n: int, z: float = 1.96) -> tuple[float, flo
     centre = (p + z * z / (2 * n)) / (1 + z * z / n)
     half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / (1 + z * z / n)
     return (max(0.0, centre - half), min(1.0, centre + half))
-
-
-def check_evaluation(config: joshua_pb2.SystemConfig) -> None:
-    sim = config.robot.sim
-    missing = [f"robot.sim.{f}" for f in ("episode_task", "reset_service", "episode_topic") if not getattr(sim, f)]
-    if missing:
-        raise ConfigError(f"evaluation needs sim episodes: {', '.join(missing)} unset "
-                          "(use robot=sim_arm_pick_place, or set them in the robot's sim block)")
-    if not config.run.with_sim:
-        raise ConfigError("run.with_sim: evaluation drives the simulated robot; it must be true")
 
 
 class _Evaluator:
@@ -127,7 +117,6 @@ def run_evaluation(config: joshua_pb2.SystemConfig) -> dict[str, Any]:
     from joshua.ros.sim_process import SimProcess
     from joshua.tracking import make_tracker
 
-    check_evaluation(config)
     ev = config.ai.evaluation
     episodes = int(ev.episodes or DEFAULT_EPISODES)
     out = Path(config.run.output_dir)

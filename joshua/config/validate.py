@@ -40,12 +40,24 @@ OUTPUT_MSG_TYPES = (
 )
 
 
+# Modes whose model drives the robot through the inference node (EVALUATION runs it against the sim).
+DRIVES_A_ROBOT = (joshua_pb2.AI_INFERENCE, joshua_pb2.EVALUATION)
+
+
+def _validate_evaluation(config: SystemConfig) -> None:
+    sim = config.robot.sim
+    missing = [f"robot.sim.{f}" for f in ("episode_task", "reset_service", "episode_topic") if not getattr(sim, f)]
+    _require(not missing, f"EVALUATION needs the sim robot's episodes: {', '.join(missing)} unset "
+                          "(robot=sim_arm_pick_place sets them)")
+    _require(config.run.with_sim, "run.with_sim: EVALUATION drives the simulated robot; it must be true")
+
+
 def apply_defaults(config: SystemConfig) -> SystemConfig:
     """Fill the values a run needs but a short preset may leave out (in place; returns config)."""
     robot = config.robot
     if not robot.joint_state_topic:
         robot.joint_state_topic = DEFAULT_JOINT_STATE_TOPIC
-    if config.operation_mode == joshua_pb2.AI_INFERENCE and config.ai.HasField("model"):
+    if config.operation_mode in DRIVES_A_ROBOT and config.ai.HasField("model"):
         model = config.ai.model
         if not model.output_topic:
             model.output_topic = DEFAULT_OUTPUT_TOPIC
@@ -272,9 +284,12 @@ def validate(config: SystemConfig) -> SystemConfig:
         raise ConfigError(f"operation_mode {config.operation_mode} is unknown; allowed: {', '.join(allowed)}")
     _validate_robot(config.robot)
     _finite_non_negative(config.run.duration_s, "run.duration_s")
-    if config.operation_mode == joshua_pb2.AI_INFERENCE:
-        _require(config.ai.HasField("model"), "ai.model is required for AI_INFERENCE")
+    if config.operation_mode in DRIVES_A_ROBOT:
+        mode = joshua_pb2.OperationMode.Name(config.operation_mode)
+        _require(config.ai.HasField("model"), f"ai.model is required for {mode}")
         _validate_model(config.ai.model, config.robot)
+    if config.operation_mode == joshua_pb2.EVALUATION:
+        _validate_evaluation(config)
     if config.operation_mode == joshua_pb2.DATA_COLLECTION:
         from joshua.data.settings import validate_data_store
 
