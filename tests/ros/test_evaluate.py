@@ -144,3 +144,14 @@ def test_end_effector_teleop_moves_the_gripper_the_commanded_step():
     finally:
         teleop.node.destroy_node()
         rclpy.shutdown()
+
+
+def test_the_shipped_pick_place_policy_succeeds_through_the_node(tmp_path):
+    """The MJX-trained policy (docs/results/pick_place_policy) deployed as PPO_POLICY: box pose and
+    goal as observation extras, arm commands relative to the measured joints, through the guard."""
+    out = tmp_path / "eval"
+    run("eval.py", "model=ppo_pick_place", "ai.model.checkpoint=docs/results/pick_place_policy",
+        "ai.evaluation.episodes=3", "ai.evaluation.videos=0", "tracking=none", f"hydra.run.dir={out}")
+    summary = json.loads((out / "eval_summary.json").read_text())
+    assert summary["successes"] >= 2, summary["per_episode"]   # 98 % over 100 episodes (docs/pick_place.md)
+    assert summary["node"]["model_errors"] == 0 and summary["node"]["bad_outputs"] == 0
