@@ -1,15 +1,20 @@
 """Entry points: compose (Hydra) or load (.pbtxt) → finalize → write system_config.pbtxt → dispatch.
 
-`infer.py`, `train.py`, `record.py` and `./run.sh` are thin wrappers around `main`. A `--config
-FILE.pbtxt` argument bypasses Hydra and runs the preset as written; anything else is Hydra's.
+`infer.py`, `train.py`, `record.py`, `eval.py` and `./run.sh` are thin wrappers around `main`. A
+`--config FILE.pbtxt` argument bypasses Hydra and runs the preset, with `field.path=value` overrides
+applied to the loaded message; anything else is Hydra's. `--help` prints a short usage;
+`--help-config` is Hydra's own help with the whole composed config, `--hydra-help` Hydra's options.
 """
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import sys
 from collections.abc import Callable
 from pathlib import Path
+
+from google.protobuf.descriptor import FieldDescriptor
 
 from joshua.config import (
     SYSTEM_CONFIG_FILENAME,
@@ -19,8 +24,17 @@ from joshua.config import (
     load_pbtxt,
     save_pbtxt,
 )
+from joshua.config.compile import check_fields, closest
 from joshua.config.compose import CONF_DIR, register_resolvers
-from joshua.config.paths import check_checkpoint_paths, check_run_dirs, continues, fresh_run_dir, holds_run
+from joshua.config.paths import (
+    check_checkpoint_paths,
+    check_devices,
+    check_endpoints,
+    check_run_dirs,
+    continues,
+    fresh_run_dir,
+    holds_run,
+)
 from joshua.config.secrets import redact_yaml_files, secret_fields
 from joshua.proto import joshua_pb2
 
@@ -68,15 +82,40 @@ RUNNERS: dict[int, Callable[[SystemConfig], object]] = {
 }
 
 
-def setup_logging(level: str = "INFO") -> None:
-    from rich.logging import RichHandler
+# Start-up lines every launch prints that say nothing about this run: optional accelerator
+# back ends that are absent here (warp, TPU), and per-episode codec chatter. Shown with
+# run.log_level=DEBUG.
+_HARMLESS_LOGGERS = ("jax._src.xla_bridge", "jax._src.cloud_tpu_init", "warp", "libav", "torchcodec",
+                     "lerobot.datasets.video_utils", "PIL", "matplotlib", "urllib3", "fsspec", "s3fs",
+                     "botocore", "git.cmd", "numexpr")
+_HARMLESS_WARNINGS = (r".*torchcodec.*", r".*[Ww]arp.*", r".*TPU.*", r".*video decoding.*pyav.*")
 
-    logging.basicConfig(
-        level=level or "INFO",
-        format="%(name)s: %(message)s",
-        handlers=[RichHandler(show_path=False, rich_tracebacks=False)],
-        force=True,
-    )
+
+def _quiet_known_noise(level: str) -> None:
+    import warnings
+
+    if logging.getLevelName(level) == logging.DEBUG:
+        return
+    for name in _HARMLESS_LOGGERS:
+        logging.getLogger(name).setLevel(logging.ERROR)
+    for pattern in _HARMLESS_WARNINGS:
+        warnings.filterwarnings("ignore", message=pattern)
+
+
+def setup_logging(level: str = "INFO") -> None:
+    """Rich output on a terminal; plain `LEVEL name: message` lines (no ANSI codes) when the output is
+    a pipe or a file, so logs read the same in CI, `tee` and `less`."""
+    level = (level or "INFO").upper()
+    if sys.stderr.isatty():
+        from rich.logging import RichHandler
+
+        handler: logging.Handler = RichHandler(show_path=False, rich_tracebacks=False)
+        fmt = "%(name)s: %(message)s"
+    else:
+        handler = logging.StreamHandler(sys.stderr)
+        fmt = "%(asctime)s %(levelname)-7s %(name)s: %(message)s"
+    logging.basicConfig(level=level, format=fmt, datefmt="%H:%M:%S", handlers=[handler], force=True)
+    _quiet_known_noise(level)
 
 
 def dispatch(config: SystemConfig) -> object:
@@ -97,6 +136,8 @@ def run_config(config: SystemConfig, output_dir: str | Path) -> object:
     config = finalize(config)
     check_run_dirs(config, output_dir)
     check_checkpoint_paths(config)
+    check_devices(config)
+    check_endpoints(config)
     for field in secret_fields(config):
         log.warning("%s holds a credential: it is used but written nowhere (REDACTED in system_config.pbtxt and "
                     "the tracker); prefer the environment or fsspec's credential files", field)
@@ -109,10 +150,72 @@ def run_config(config: SystemConfig, output_dir: str | Path) -> object:
     return dispatch(config)
 
 
-def run_pbtxt(path: str | Path, resume: str = "") -> object:
-    """Run a .pbtxt in a fresh run dir; `resume` (or the file's ai.training.resume) pointing into the
-    recorded run dir continues that run in place."""
-    config = load_pbtxt(path)
+def _parse_value(text: str, field: FieldDescriptor, path: str) -> object:
+    """The command-line text of one override as the JSON value `field` takes: strings as written
+    (so `checkpoint=007` stays a string), everything else through YAML (true, 3, 1e-4, [a, b])."""
+    import yaml
+
+    if field.type == FieldDescriptor.TYPE_STRING and not field.is_repeated:
+        return text[1:-1] if len(text) >= 2 and text[0] == text[-1] and text[0] in "'\"" else text
+    try:
+        value = yaml.safe_load(text) if text else ""
+    except yaml.YAMLError as err:
+        raise ConfigError(f"{path}={text}: not a value ({err.problem})") from err
+    if field.type in (FieldDescriptor.TYPE_DOUBLE, FieldDescriptor.TYPE_FLOAT) and isinstance(value, str):
+        with contextlib.suppress(ValueError):  # YAML 1.1 reads 1e-4 (no dot) as a string
+            value = float(value)
+    return value
+
+
+def apply_overrides(config: SystemConfig, overrides: list[str]) -> SystemConfig:
+    """Set `field.path=value` overrides on a loaded SystemConfig, in order (proto field names, as
+    in the .pbtxt; map entries as `ai.data_store.metadata.task=...`). ConfigError names the field
+    that is unknown (with the closest valid one) or the value it does not take."""
+    from google.protobuf import json_format
+
+    for item in overrides:
+        key, sep, text = item.partition("=")
+        key = key.lstrip("+")
+        if not sep or not key:
+            raise ConfigError(f"override {item!r}: expected field.path=value (e.g. ai.model.device=cpu)")
+        parts = key.split(".")
+        message, descriptor, walked = config, config.DESCRIPTOR, ""
+        for i, name in enumerate(parts):
+            field = descriptor.fields_by_name.get(name)
+            here = f"{walked}.{name}" if walked else name
+            if field is None:
+                names = [f.name for f in descriptor.fields]
+                raise ConfigError(f"unknown field {here!r} in {descriptor.name}{closest(name, names)}; "
+                                  f"valid fields: {', '.join(names)}")
+            last = i == len(parts) - 1
+            is_map = field.message_type is not None and field.message_type.GetOptions().map_entry
+            if is_map and i == len(parts) - 2:
+                value = _parse_value(text, field.message_type.fields_by_name["value"], key)
+                check_fields({name: {parts[-1]: value}}, descriptor, walked)
+                getattr(message, name)[parts[-1]] = value
+                break
+            if last or field.is_repeated or field.message_type is None:
+                if not last:
+                    raise ConfigError(f"{key}: {here} is a {'list' if field.is_repeated else 'value'}, not a "
+                                      "message; a repeated field is set whole (e.g. "
+                                      f"{here}=[...]) or edited in the .pbtxt")
+                value = _parse_value(text, field, key)
+                check_fields({name: value}, descriptor, walked)
+                message.ClearField(name)
+                try:
+                    json_format.ParseDict({name: value}, message)
+                except json_format.ParseError as err:
+                    raise ConfigError(f"{key}={text}: {err}") from err
+                break
+            message, descriptor, walked = getattr(message, name), field.message_type, here
+    return config
+
+
+def run_pbtxt(path: str | Path, resume: str = "", overrides: list[str] | None = None) -> object:
+    """Run a .pbtxt in a fresh run dir, after `overrides` (`field.path=value`, see apply_overrides);
+    `resume` (or the file's ai.training.resume) pointing into the recorded run dir continues that
+    run in place."""
+    config = apply_overrides(load_pbtxt(path), list(overrides or []))
     if resume:
         config.ai.training.resume = resume
     setup_logging(config.run.log_level)
@@ -177,7 +280,12 @@ def _hydra_main(config_name: str) -> int:
 def main(argv: list[str] | None = None, config_name: str = "infer") -> int:
     """`--config FILE` runs a .pbtxt (any operation mode); otherwise Hydra composes `config_name`."""
     argv = list(sys.argv[1:] if argv is None else argv)
-    if "--config" in argv or any(a.startswith("--config=") for a in argv):
+    if "-h" in argv or "--help" in argv:
+        print(usage(config_name))
+        return 0
+    if "--help-config" in argv:  # Hydra's stock help: the groups and the whole composed config
+        argv = ["--help" if a == "--help-config" else a for a in argv]
+    elif "--config" in argv or any(a.startswith("--config=") for a in argv):
         if "--config" in argv:
             i = argv.index("--config")
             if i + 1 >= len(argv):
@@ -188,15 +296,76 @@ def main(argv: list[str] | None = None, config_name: str = "infer") -> int:
             arg = next(a for a in argv if a.startswith("--config="))
             path, rest = arg.split("=", 1)[1], [a for a in argv if a != arg]
         resume = [a for a in rest if a.startswith("resume=")]
-        if len(resume) > 1 or len(rest) > len(resume):
-            print(f"error: --config takes only resume=<run dir> besides the file (got {rest}); edit the .pbtxt",
-                  file=sys.stderr)
+        flags = [a for a in rest if a.startswith("-")]
+        if len(resume) > 1 or flags:
+            print(f"error: after --config FILE only field.path=value overrides and one resume=<run dir> are "
+                  f"taken (got {flags or resume}); Hydra's flags apply without --config", file=sys.stderr)
             return 2
         try:
-            run_pbtxt(path, resume[0].split("=", 1)[1] if resume else "")
+            run_pbtxt(path, resume[0].split("=", 1)[1] if resume else "",
+                      [a for a in rest if not a.startswith("resume=")])
         except ConfigError as err:
             print(f"config error: {err}", file=sys.stderr)
             return 2
         return 0
     sys.argv = [sys.argv[0], *argv]
     return _hydra_main(config_name)
+
+
+# What each entry point is for, and three commands that run as written (the README's and docs').
+_USAGE = {
+    "infer": ("infer.py", "Run a model against a robot (the simulated arm by default) through the ROS 2 node.",
+              ["python infer.py                                    # random noise → sim arm, 10 s, video",
+               "python infer.py model=ppo_policy ai.model.checkpoint=outputs/train_reach/<run>",
+               "python infer.py --config conf/presets/sim_random_noise.pbtxt run.duration_s=5"],
+              "docs/ros.md, docs/config.md"),
+    "train": ("train.py", "Train a policy (PPO on MJX by default; backend=lerobot fine-tunes LeRobot policies).",
+              ["python train.py experiment=reach_quick              # CPU-sized reach, a few minutes",
+               "python train.py task=reach backend.learning_rate=3e-4 seed=1",
+               "python train.py --config outputs/train_reach/<run>/system_config.pbtxt resume=outputs/..."],
+              "docs/training.md, docs/lerobot_finetune.md, docs/tracking.md"),
+    "record": ("record.py", "Record teleoperated episodes from a robot into a dataset.",
+               ["python record.py                                   # sim arm, scripted teleop → LeRobot",
+                "python record.py data_store=parquet ai.data_store.num_episodes=5",
+                "python record.py ai.data_store.teleop=keyboard ai.data_store.auto_start=false"],
+               "docs/data_collection.md"),
+    "eval": ("eval.py", "Closed-loop evaluation: N episodes of a model against the simulated robot.",
+             ["python eval.py model=random_noise ai.evaluation.episodes=2",
+              "python eval.py model=ppo_pick_place ai.model.checkpoint=<run dir> ai.evaluation.episodes=100",
+              "python eval.py --config outputs/eval/<run>/system_config.pbtxt ai.evaluation.seed=1"],
+             "docs/evaluation.md"),
+}
+
+
+def _groups(config_name: str) -> list[tuple[str, list[str]]]:
+    """The config groups `config_name`'s defaults list names, with the options under conf/."""
+    import yaml
+
+    entry = yaml.safe_load((CONF_DIR / f"{config_name}.yaml").read_text()) or {}
+    groups = []
+    for item in entry.get("defaults", []):
+        if not isinstance(item, dict):
+            continue
+        name = next(iter(item)).removeprefix("optional ").strip()
+        folder = CONF_DIR / name
+        if folder.is_dir():
+            groups.append((name, sorted(p.stem for p in folder.glob("*.yaml"))))
+    return groups
+
+
+def usage(config_name: str) -> str:
+    """The short `--help` text of an entry point."""
+    script, what, examples, docs = _USAGE.get(config_name, _USAGE["infer"])
+    lines = [f"usage: python {script} [group=option ...] [field.path=value ...]",
+             f"       python {script} --config FILE.pbtxt [field.path=value ...]", "", what, "",
+             "config groups (conf/<group>/<option>.yaml):"]
+    lines += [f"  {name:<14} {', '.join(options)}" for name, options in _groups(config_name)]
+    lines += ["", "examples:", *(f"  {e}" for e in examples), "",
+              "options:",
+              "  --config FILE.pbtxt   run a SystemConfig as written (conf/presets/, or a run's",
+              "                        system_config.pbtxt); overrides after it use proto field paths",
+              "  --help-config         Hydra's help with the whole composed config",
+              "  --hydra-help          Hydra's own options (-m sweeps, --cfg job, hydra.run.dir=...)",
+              "  run.log_level=DEBUG   show the start-up lines hidden by default", "",
+              f"docs: README.md, {docs}"]
+    return "\n".join(lines)

@@ -4,6 +4,8 @@
 defaults:
   - lerobot
   - _self_
+# its own local folder: the local preset's would mix two datasets' episodes in one place
+base_path: outputs/datasets/${robot.name}_lerobot_s3
 storage:
   type: CLOUD
   # a url ending in "/" is where datasets live: each goes under its own name (base_path's last folder),

@@ -79,7 +79,17 @@ def _in_hf_cache(repo_id: str) -> bool:
     return isinstance(try_to_load_from_cache(repo_id, "config.json"), str)
 
 
-def _check_pretrained(value: str, field: str, what: str) -> None:
+def _build_hint(value: str, model_type: int) -> str:
+    """How to get the missing local checkpoint: for SmolVLA, the offline builder of a tiny one."""
+    if model_type != joshua_pb2.SMOL_VLA or _HUB_ID.match(value):
+        return ""
+    path = Path(value)
+    out = path.parent if path.name == PRETRAINED_MODEL_DIR else path
+    return (f"; build a tiny random-weight one with `python -m joshua.models.tiny_smolvla {out} "
+            "--cameras camera1,camera2`, or point it at lerobot-train's checkpoints/last/pretrained_model")
+
+
+def _check_pretrained(value: str, field: str, what: str, model_type: int = 0) -> None:
     path = Path(value).expanduser()
     if _has_pretrained(path):
         return
@@ -89,7 +99,7 @@ def _check_pretrained(value: str, field: str, what: str) -> None:
         raise ConfigError(f"{field} {value!r}: no config.json in {path}, {path}/{PRETRAINED_MODEL_DIR} or "
                           f"{path}/checkpoints/last/{PRETRAINED_MODEL_DIR}; expected {what}")
     raise ConfigError(f"{field} {value!r}: no such folder, and not a hub id in the local HF cache (nothing is "
-                      f"downloaded at run time); expected {what}")
+                      f"downloaded at run time); expected {what}{_build_hint(value, model_type)}")
 
 
 def _check_ppo_checkpoint(value: str, field: str) -> None:
@@ -105,11 +115,12 @@ def _check_ppo_checkpoint(value: str, field: str) -> None:
 
 def check_checkpoint_paths(config: joshua_pb2.SystemConfig) -> None:
     """ConfigError naming the field when a checkpoint the run would load is not there."""
-    if config.operation_mode == joshua_pb2.AI_INFERENCE and config.ai.HasField("model"):
+    if config.operation_mode in (joshua_pb2.AI_INFERENCE, joshua_pb2.EVALUATION) and config.ai.HasField("model"):
         model = config.ai.model
         if model.type in (joshua_pb2.SMOL_VLA, joshua_pb2.ACT) and model.checkpoint:
             _check_pretrained(model.checkpoint, "ai.model.checkpoint",
-                              "a pretrained_model folder (lerobot-train's checkpoints/last/pretrained_model)")
+                              "a pretrained_model folder (lerobot-train's checkpoints/last/pretrained_model)",
+                              model.type)
         elif model.type == joshua_pb2.PPO_POLICY:
             if not model.checkpoint:
                 raise ConfigError("ai.model.checkpoint is required for PPO_POLICY (a train.py run dir or "
@@ -123,3 +134,53 @@ def check_checkpoint_paths(config: joshua_pb2.SystemConfig) -> None:
         if tc.backend == "lerobot" and tc.lerobot.policy.path and not tc.resume:
             _check_pretrained(tc.lerobot.policy.path, "ai.training.lerobot.policy.path",
                               "a policy checkpoint folder, or policy.path='' to train from scratch")
+
+
+def check_devices(config: joshua_pb2.SystemConfig) -> None:
+    """ConfigError when a `cuda` device is named where torch sees no GPU (or not that many): a clear
+    line before anything starts, instead of a CUDA traceback after the model loaded half-way."""
+    fields = []
+    if config.operation_mode in (joshua_pb2.AI_INFERENCE, joshua_pb2.EVALUATION) and config.ai.HasField("model"):
+        fields.append(("ai.model.device", config.ai.model.device))
+    if config.operation_mode == joshua_pb2.TRAINING and config.ai.training.backend == "lerobot":
+        fields.append(("ai.training.lerobot.device", config.ai.training.lerobot.device))
+    wanted = [(field, device) for field, device in fields if device.startswith("cuda")]
+    if not wanted:
+        return
+    try:
+        import torch
+    except ImportError:
+        count = 0
+    else:
+        count = torch.cuda.device_count() if torch.cuda.is_available() else 0
+    for field, device in wanted:
+        index = int(device.partition(":")[2] or 0) if device.partition(":")[2].isdigit() else 0
+        if count == 0:
+            raise ConfigError(f"{field} {device!r}: torch sees no CUDA GPU on this machine; use "
+                              f"{field}=cpu, or auto (cuda:0 where a GPU is, else cpu)")
+        if index >= count:
+            raise ConfigError(f"{field} {device!r}: torch sees {count} CUDA GPU(s) (cuda:0..cuda:{count - 1})")
+
+
+def check_endpoints(config: joshua_pb2.SystemConfig, timeout_s: float = 1.0) -> None:
+    """ConfigError when the S3-compatible endpoint a recording uploads to has nothing listening, so
+    the run says so before it records, not as "Unable to locate credentials" after every episode."""
+    import socket
+    from urllib.parse import urlsplit
+
+    store = config.ai.data_store
+    if config.operation_mode != joshua_pb2.DATA_COLLECTION or store.storage.type != store.storage.CLOUD:
+        return
+    for key in ("client_kwargs.endpoint_url", "endpoint_url"):
+        url = store.storage.options.get(key, "")
+        if not url:
+            continue
+        parts = urlsplit(url)
+        port = parts.port or (443 if parts.scheme == "https" else 80)
+        try:
+            socket.create_connection((parts.hostname or "", port), timeout=timeout_s).close()
+        except OSError as err:
+            raise ConfigError(
+                f"ai.data_store.storage.options {key} {url!r}: nothing listens at {parts.hostname}:{port} "
+                f"({err.strerror or err}); start the S3 server (e.g. MinIO) there, or drop the option to use AWS S3"
+            ) from None

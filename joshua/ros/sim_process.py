@@ -19,11 +19,18 @@ from joshua.proto import joshua_pb2
 
 log = logging.getLogger("joshua.ros.sim")
 
+# Longest deploy video of a run without run.duration_s (until Ctrl-C): ten minutes.
+DEPLOY_VIDEO_CAP_S = 600.0
+
 
 class SimProcess:
     """The simulated robot in its own process (its physics/rendering never steals this one's GIL)."""
 
-    def __init__(self, config: joshua_pb2.SystemConfig, *, video: bool = True, video_seconds: float = 0.0):
+    def __init__(self, config: joshua_pb2.SystemConfig, *, video: bool = True, video_seconds: float = 0.0,
+                 video_from_first_command: bool | None = None):
+        """`video_from_first_command` (default: for AI_INFERENCE) starts sim_front.mp4 at the robot's
+        first command, so it shows the policy however long the model took to load, and records to
+        the end of the run (run.duration_s after that, or `DEPLOY_VIDEO_CAP_S` without a duration)."""
         from joshua.config import save_pbtxt
 
         out = (
@@ -43,8 +50,14 @@ class SimProcess:
             "--parent-pid",
             str(os.getpid()),
         ]
+        if video_from_first_command is None:
+            video_from_first_command = config.operation_mode == joshua_pb2.AI_INFERENCE
         if video and config.run.output_dir:
             command += ["--video", str(out / "sim_front.mp4")]
+            if video_from_first_command:
+                command.append("--video-from-first-command")
+                if not video_seconds:  # the run's end bounds it; 1 s of pre-roll before the first command
+                    video_seconds = (config.run.duration_s + 1.0) if config.run.duration_s else DEPLOY_VIDEO_CAP_S
             if video_seconds:
                 command += ["--video-seconds", f"{video_seconds:g}"]
         self.log_path = out / "sim_robot.log"

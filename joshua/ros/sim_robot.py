@@ -223,9 +223,18 @@ class _Trajectory:
 
 
 class _VideoWriter:
-    """Front-camera frames → mp4 (PyAV, H.264), for at most `seconds`."""
+    """Front-camera frames → mp4 (PyAV, H.264), for at most `seconds` (0: no limit).
 
-    def __init__(self, path: str | Path, width: int, height: int, fps: float, seconds: float):
+    With `wait_for_command`, frames before the robot's first command only fill a `preroll_s` ring
+    buffer: a model that takes half a minute to load would otherwise fill the video with an idle
+    arm. The first command flushes the buffer and records from there to the end; a run that never
+    commands anything still gets its last `preroll_s` seconds.
+    """
+
+    def __init__(self, path: str | Path, width: int, height: int, fps: float, seconds: float,
+                 wait_for_command: bool = False, preroll_s: float = 1.0):
+        import collections
+
         import av
 
         self.path = Path(path)
@@ -235,12 +244,29 @@ class _VideoWriter:
         self.stream = self.container.add_stream(codec, rate=int(round(fps)) or 30)
         self.stream.width, self.stream.height = width - width % 2, height - height % 2
         self.stream.pix_fmt = "yuv420p"
-        self.max_frames = int(seconds * (fps or 30))
+        self.max_frames = int(seconds * (fps or 30)) if seconds > 0 else None
         self.frames = 0
+        self.wait_for_command = wait_for_command
+        self.recording = not wait_for_command
+        self.started_at_s: float | None = 0.0 if self.recording else None
+        self._preroll: collections.deque[np.ndarray] = collections.deque(maxlen=max(1, int(preroll_s * (fps or 30))))
         self._av = av
 
-    def add(self, rgb: np.ndarray) -> None:
-        if self.frames >= self.max_frames:
+    def add(self, rgb: np.ndarray, *, commanded: bool = False, t_s: float = 0.0) -> None:
+        if not self.recording:
+            if not commanded:
+                self._preroll.append(np.array(rgb, copy=True))
+                return
+            self.recording, self.started_at_s = True, t_s
+            self._flush_preroll()
+        self._write(rgb)
+
+    def _flush_preroll(self) -> None:
+        while self._preroll:
+            self._write(self._preroll.popleft())
+
+    def _write(self, rgb: np.ndarray) -> None:
+        if self.max_frames is not None and self.frames >= self.max_frames:
             return
         rgb = rgb[: self.stream.height, : self.stream.width]
         frame = self._av.VideoFrame.from_ndarray(np.ascontiguousarray(rgb), format="rgb24")
@@ -248,7 +274,16 @@ class _VideoWriter:
             self.container.mux(packet)
         self.frames += 1
 
+    def describe(self) -> str:
+        if not self.wait_for_command:
+            return "from the start"
+        if self.started_at_s is None:
+            return "no command came: the last frames only"
+        return f"from the first command, {self.started_at_s:.1f} s after the sim started, to the end"
+
     def close(self) -> None:
+        if not self.recording:
+            self._flush_preroll()
         for packet in self.stream.encode():
             self.container.mux(packet)
         self.container.close()
@@ -279,6 +314,7 @@ class SimRobotNode(_Node):
         render: bool = True,
         video_path: str | Path | None = None,
         video_seconds: float = 20.0,
+        video_from_first_command: bool = False,
         shadows: bool = False,
         start: bool = True,
     ):
@@ -298,6 +334,7 @@ class SimRobotNode(_Node):
         self.render_enabled = render
         self.video_path = video_path
         self.video_seconds = video_seconds
+        self.video_from_first_command = video_from_first_command
         self.cameras = list(robot.cameras) if render else []
         for cam in self.cameras:
             self.sim.camera_id(cam.name)  # fail now, not in the thread
@@ -478,6 +515,7 @@ class SimRobotNode(_Node):
                     front.height or 128,
                     front.fps or 30,
                     self.video_seconds,
+                    wait_for_command=self.video_from_first_command,
                 )
             except Exception as err:
                 log.warning("no video: %s", err)
@@ -534,7 +572,7 @@ class SimRobotNode(_Node):
                         image = sim.render(renderers[cam.name], cam.name)
                     self._publish_image(cam, image, stamp)
                     if video is not None and cam is front:
-                        video.add(image)
+                        video.add(image, commanded=self.commands_received > 0, t_s=now - start)
                 next_publish += period
                 delay = next_publish - time.monotonic()
                 if delay < -period:
@@ -546,7 +584,7 @@ class SimRobotNode(_Node):
                 renderer.close()
             if video is not None:
                 video.close()
-                log.info("front camera video: %s (%d frames)", video.path, video.frames)
+                log.info("front camera video: %s (%d frames, %s)", video.path, video.frames, video.describe())
 
     def _publish_image(self, cam: joshua_pb2.CameraConfig, image: np.ndarray, stamp: float) -> None:
         encoding = (cam.encoding or "rgb8").lower()
@@ -607,7 +645,9 @@ def main(argv: list[str] | None = None) -> int:
     )
     parser.add_argument("--rate", type=float, default=100.0, help="joint state rate (Hz)")
     parser.add_argument("--video", help="write the front camera to this mp4")
-    parser.add_argument("--video-seconds", type=float, default=20.0, help="longest video (s)")
+    parser.add_argument("--video-seconds", type=float, default=20.0, help="longest video (s; 0 = no limit)")
+    parser.add_argument("--video-from-first-command", action="store_true",
+                        help="start the video at the first command (with 1 s before it), not at start-up")
     parser.add_argument("--no-render", action="store_true", help="joint states only, no cameras")
     parser.add_argument(
         "--shadows", action="store_true", help="render shadows and 4x multisampling (slow in software GL)"
@@ -636,6 +676,7 @@ def main(argv: list[str] | None = None) -> int:
         render=not args.no_render,
         video_path=args.video,
         video_seconds=args.video_seconds,
+        video_from_first_command=args.video_from_first_command,
         shadows=args.shadows,
     )
     executor = SingleThreadedExecutor(context=context)

@@ -32,7 +32,7 @@ def test_every_data_store_option_composes(option, fmt):
 def test_cloud_option_and_presets(repo_root):
     config = compose_system_config("record", ["data_store=lerobot_s3"])
     assert config.ai.data_store.storage.type == DS.Storage.CLOUD
-    assert config.ai.data_store.storage.url == "s3://joshua-datasets/sim_arm_lerobot"
+    assert config.ai.data_store.storage.url == "s3://joshua-datasets/sim_arm_lerobot_s3"
     # the remote prefix follows the dataset: another base_path is another prefix
     other = compose_system_config("record", ["data_store=lerobot_s3", "ai.data_store.base_path=/data/demos_tuesday"])
     assert other.ai.data_store.storage.url == "s3://joshua-datasets/demos_tuesday"
