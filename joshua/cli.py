@@ -189,10 +189,11 @@ def apply_overrides(config: SystemConfig, overrides: list[str]) -> SystemConfig:
                                   f"valid fields: {', '.join(names)}")
             last = i == len(parts) - 1
             is_map = field.message_type is not None and field.message_type.GetOptions().map_entry
-            if is_map and i == len(parts) - 2:
+            if is_map and not last:  # the rest is the entry's key, dots and all (client_kwargs.endpoint_url)
+                entry = ".".join(parts[i + 1:])
                 value = _parse_value(text, field.message_type.fields_by_name["value"], key)
-                check_fields({name: {parts[-1]: value}}, descriptor, walked)
-                getattr(message, name)[parts[-1]] = value
+                check_fields({name: {entry: value}}, descriptor, walked)
+                getattr(message, name)[entry] = value
                 break
             if last or field.is_repeated or field.message_type is None:
                 if not last:
