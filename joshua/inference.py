@@ -56,6 +56,9 @@ class CycleStats:
     chunk_actions_discarded: int = 0   # queued chunk actions replaced by a newer chunk / dropped on stale input
     input_latencies: list[float] = field(default_factory=list)  # trigger message stamp → action published
     fatal: str = ""                    # why the run failed (crashed inference thread); "" = it did not
+    # How the task went, where the sim says (joshua.ros.inference_node.task_metrics): goal distance
+    # at the first command / the end / its minimum, and episodes judged on robot.sim.episode_topic.
+    task: dict[str, float | int] = field(default_factory=dict)
 
     def skip(self, reason: str) -> None:
         self.skipped += 1
@@ -89,6 +92,7 @@ class CycleStats:
         if self.input_latencies:
             summary["input_to_publish_p50_ms"] = round(float(np.percentile(self.input_latencies, 50) * 1e3), 4)
             summary["input_to_publish_p99_ms"] = round(float(np.percentile(self.input_latencies, 99) * 1e3), 4)
+        summary.update(self.task)
         if self.fatal:
             summary["fatal"] = self.fatal
         return summary

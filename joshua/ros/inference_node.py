@@ -53,6 +53,7 @@ import signal
 import threading
 import time
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -926,6 +927,7 @@ def run_node(
             max_cycles=config.run.max_cycles,
         )
         stats = node.stats
+        episodes = _watch_episodes(node, config)
         # Everything built so far (imports, model, node) lives as long as the process: move it out
         # of the cyclic collector's reach, so a full collection during a cycle walks only what the
         # cycles allocate (~0.01 ms) instead of ~30k objects (~5–15 ms, a p99 spike at 200 Hz).
@@ -981,9 +983,59 @@ def run_node(
         if sim is not None:
             sim.stop()
             _report_sim(sim)
+            stats.task.update(task_metrics(sim.metrics_path, episodes))
+            if "goal_distance_end_m" in stats.task:
+                log.info("goal distance over time (s, m): %s", sim.metrics_path)
+        elif episodes:
+            stats.task.update(task_metrics(None, episodes))
         if received:
             log.info("stopped %.2f s after %s", time.monotonic() - received["at"], received["name"])
     return stats
+
+
+def _watch_episodes(node: InferenceNode, config: joshua_pb2.SystemConfig) -> dict[int, dict]:
+    """The sim's episode verdicts (robot.sim.episode_topic, JSON per state change), by episode."""
+    topic = config.robot.sim.episode_topic if config.robot.HasField("sim") else ""
+    seen: dict[int, dict] = {}
+    if not topic:
+        return seen
+    import json
+
+    from std_msgs.msg import String
+
+    def on_episode(msg: String) -> None:
+        try:
+            status = json.loads(msg.data)
+            seen[int(status["episode"])] = status
+        except (ValueError, KeyError, TypeError):
+            log.debug("unreadable episode status on %s: %r", topic, msg.data[:200])
+
+    node.create_subscription(String, topic, on_episode, rosqos.command_qos())
+    return seen
+
+
+def task_metrics(sim_metrics: Path | None, episodes: dict[int, dict]) -> dict[str, float | int]:
+    """The summary's task lines: goal distance (m) at the first command, at the end, its minimum
+    (from the sim's samples, `sim_task.json`), and the episodes the sim judged, with successes."""
+    import json
+
+    out: dict[str, float | int] = {}
+    try:
+        data = json.loads(sim_metrics.read_text()) if sim_metrics is not None else {}
+    except (OSError, ValueError):
+        data = {}
+    samples = data.get("goal_distance") or []
+    first = data.get("first_command_s")
+    if samples:
+        acting = [d for t, d in samples if first is None or t >= first] or [samples[-1][1]]
+        out["goal_distance_start_m"] = round(acting[0], 4)
+        out["goal_distance_end_m"] = round(acting[-1], 4)
+        out["goal_distance_min_m"] = round(min(acting), 4)
+    ended = [s for s in episodes.values() if s.get("state") not in (None, "running")]
+    if episodes:
+        out["episodes_ended"] = len(ended)
+        out["episodes_success"] = sum(1 for s in ended if s.get("success") or s.get("state") == "success")
+    return out
 
 
 def _report_sim(sim: SimProcess) -> None:

@@ -60,6 +60,8 @@ class SimProcess:
                     video_seconds = (config.run.duration_s + 1.0) if config.run.duration_s else DEPLOY_VIDEO_CAP_S
             if video_seconds:
                 command += ["--video-seconds", f"{video_seconds:g}"]
+        self.metrics_path = out / "sim_task.json"  # goal distance over time, for the run's summary
+        command += ["--metrics", str(self.metrics_path)]
         self.log_path = out / "sim_robot.log"
         self._log = open(self.log_path, "w")  # noqa: SIM115 - closed in stop()
         log.info("starting the simulated robot (python -m joshua.ros.sim_robot; log: %s)", self.log_path)

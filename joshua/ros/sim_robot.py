@@ -168,6 +168,11 @@ class SimRobot:
         """The goal marker's position (the MJCF's mocap body "target"), world frame."""
         return np.array(self.data.mocap_pos[self._goal_mocap()])
 
+    def end_effector(self) -> np.ndarray | None:
+        """The MJCF's `end_effector` site (the grasp point), world frame; None when it has none."""
+        site = self.mujoco.mj_name2id(self.model, self.mujoco.mjtObj.mjOBJ_SITE, "end_effector")
+        return None if site < 0 else np.array(self.data.site_xpos[site])
+
     def set_goal(self, xyz: np.ndarray) -> None:
         self.data.mocap_pos[self._goal_mocap()] = np.asarray(xyz, dtype=np.float64)
 
@@ -220,6 +225,9 @@ class _Trajectory:
         span = self.times[i + 1] - self.times[i]
         w = 0.0 if span <= 0 else (t - self.times[i]) / span
         return self.points[i] + w * (self.points[i + 1] - self.points[i]), False
+
+
+GOAL_SAMPLE_S = 0.5  # how often the goal distance is sampled for the summary
 
 
 class _VideoWriter:
@@ -346,6 +354,10 @@ class SimRobotNode(_Node):
         self.commands_rejected = 0
         self.frames_published = 0
         self.lag_events = 0
+        # Task progress for the run's summary: (sim-start seconds, metres) every GOAL_SAMPLE_S, the
+        # end effector to the goal marker (reach) or, with task episodes, the box to its goal.
+        self.goal_distances: list[tuple[float, float]] = []
+        self.first_command_s: float | None = None
         self._throttle_last = 0.0
 
         from sensor_msgs.msg import CompressedImage, Image, JointState
@@ -523,6 +535,7 @@ class SimRobotNode(_Node):
         steps = 0
         next_publish = start
         next_goal = start
+        next_sample = start
         try:
             while not self._stop.is_set():
                 now = time.monotonic()
@@ -549,6 +562,12 @@ class SimRobotNode(_Node):
                     box = self.episodes.box() if episode is not None else None
                     positions, velocities, efforts = sim.positions(), sim.velocities(), sim.efforts()
                     goal = sim.goal() if self._goal_pub is not None else None
+                    if self.first_command_s is None and self.commands_received:
+                        self.first_command_s = now - start
+                        next_sample = now  # the first sample is where the policy starts from
+                    if now >= next_sample:
+                        next_sample = now + GOAL_SAMPLE_S
+                        self._sample_goal_distance(now - start, episode, goal)
                 stamp = time.time()
                 self._joint_pub.publish(
                     rosio.arrays_to_joint_state(self.joint_names, positions, velocities, efforts, stamp=stamp)
@@ -585,6 +604,21 @@ class SimRobotNode(_Node):
             if video is not None:
                 video.close()
                 log.info("front camera video: %s (%d frames, %s)", video.path, video.frames, video.describe())
+
+    def _sample_goal_distance(self, t_s: float, episode: Any, goal: np.ndarray | None) -> None:
+        if episode is not None:
+            distance = float(episode.distance)
+        elif goal is not None and (tip := self.sim.end_effector()) is not None:
+            distance = float(np.linalg.norm(tip - goal))
+        else:
+            return
+        if np.isfinite(distance):
+            self.goal_distances.append((round(t_s, 3), round(distance, 5)))
+
+    def task_metrics(self) -> dict[str, Any]:
+        """What the run's summary shows of the task (joshua.ros.inference_node reads it back)."""
+        return {"first_command_s": self.first_command_s, "goal_distance": self.goal_distances,
+                "goals_set": self.goals_set}
 
     def _publish_image(self, cam: joshua_pb2.CameraConfig, image: np.ndarray, stamp: float) -> None:
         encoding = (cam.encoding or "rgb8").lower()
@@ -648,6 +682,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--video-seconds", type=float, default=20.0, help="longest video (s; 0 = no limit)")
     parser.add_argument("--video-from-first-command", action="store_true",
                         help="start the video at the first command (with 1 s before it), not at start-up")
+    parser.add_argument("--metrics", help="write the task metrics (goal distance over time) here, as JSON")
     parser.add_argument("--no-render", action="store_true", help="joint states only, no cameras")
     parser.add_argument(
         "--shadows", action="store_true", help="render shadows and 4x multisampling (slow in software GL)"
@@ -699,6 +734,10 @@ def main(argv: list[str] | None = None) -> int:
             node.lag_events,
         )
         node.stop()
+        if args.metrics:
+            import json
+
+            Path(args.metrics).write_text(json.dumps(node.task_metrics()) + "\n")
         executor.shutdown(timeout_sec=1.0)
         node.destroy_node()
         context.try_shutdown()
