@@ -7,4 +7,10 @@ import sys
 from joshua.cli import main
 
 if __name__ == "__main__":
-    sys.exit(main(config_name="train"))
+    try:
+        sys.exit(main(config_name="train"))
+    except KeyboardInterrupt:
+        # The tracker has marked the run KILLED on the way out; a traceback would only bury that.
+        print("train.py: interrupted (Ctrl-C); the MLflow run is marked KILLED, the last saved "
+              "checkpoint is in the run dir (resume=<run dir> continues it)", file=sys.stderr)
+        sys.exit(130)

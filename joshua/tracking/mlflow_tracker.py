@@ -27,6 +27,11 @@ log = logging.getLogger(__name__)
 DEFAULT_TRACKING_URI = "sqlite:///outputs/mlflow.db"
 PARENT_RUN_FILE = "mlflow_parent_run_id"  # written into a sweep's dir by the Hydra callback
 PARENT_RUN_ENV = "JOSHUA_MLFLOW_PARENT_RUN_ID"
+RUN_ID_FILE = "mlflow_run_id"  # written into a run's dir, so a resumed run finds the run it continues
+# MLflow 3's UI opens an experiment on its GenAI tracing page unless the experiment says it is for
+# model training (the UI's ExperimentKind enum; mlflow/server/js reads this tag).
+EXPERIMENT_KIND_TAG = "mlflow.experimentKind"
+EXPERIMENT_KIND = "custom_model_development"
 # MLflow's limits (mlflow.utils.validation): key length, param value length, batch sizes.
 MAX_KEY = 250
 MAX_PARAM_VALUE = 6000
@@ -136,12 +141,15 @@ class MlflowTracker:
     def _experiment(self, name: str) -> str:
         found = self.client.get_experiment_by_name(name)
         if found is not None:
+            if EXPERIMENT_KIND_TAG not in found.tags:  # one made before we marked ours (or by hand)
+                self.client.set_experiment_tag(found.experiment_id, EXPERIMENT_KIND_TAG, EXPERIMENT_KIND)
             return found.experiment_id
         location = None
         if self.uri.startswith("sqlite:"):  # keep artifacts beside the db, not in ./mlruns
             location = (Path(self.uri.removeprefix("sqlite:///")).parent / "mlartifacts" / name).as_uri()
         try:
-            return self.client.create_experiment(name, artifact_location=location)
+            return self.client.create_experiment(name, artifact_location=location,
+                                                 tags={EXPERIMENT_KIND_TAG: EXPERIMENT_KIND})
         except Exception:  # another job created it first (parallel launchers)
             found = self.client.get_experiment_by_name(name)
             if found is None:

@@ -17,7 +17,7 @@ from joshua.config import SYSTEM_CONFIG_FILENAME, ConfigError
 from joshua.config.secrets import redact_config
 from joshua.models.registry import model_type_name
 from joshua.proto import joshua_pb2
-from joshua.tracking.mlflow_tracker import PARENT_RUN_ENV, PARENT_RUN_FILE, MlflowTracker
+from joshua.tracking.mlflow_tracker import PARENT_RUN_ENV, PARENT_RUN_FILE, RUN_ID_FILE, MlflowTracker
 
 log = logging.getLogger(__name__)
 BACKENDS = ("mlflow", "none")
@@ -31,6 +31,62 @@ def find_parent_run(run_dir: Path) -> str | None:
         return os.environ[PARENT_RUN_ENV]
     marker = run_dir.parent / PARENT_RUN_FILE
     return marker.read_text().strip() if marker.is_file() else None
+
+
+def resumed_run(resume: str) -> str | None:
+    """The MLflow run id of the run a `resume=<dir>` continues: the id file in that run dir (the
+    path may name the run dir, its checkpoints/ or one checkpoint in it)."""
+    if not resume:
+        return None
+    path = Path(resume).resolve()
+    for folder in (path, *list(path.parents)[:2]):
+        marker = folder / RUN_ID_FILE
+        if marker.is_file():
+            return marker.read_text().strip() or None
+    return None
+
+
+def _overrides(folder: Path) -> list[str]:
+    """Hydra's command-line overrides of a run (its .hydra/overrides.yaml), [] outside Hydra."""
+    import yaml
+
+    try:
+        data = yaml.safe_load((folder / "overrides.yaml").read_text())
+    except (OSError, yaml.YAMLError):
+        return []
+    return [str(o) for o in data] if isinstance(data, list) else []
+
+
+def describe_run(config: joshua_pb2.SystemConfig, run_dir: Path, in_sweep: bool) -> str:
+    """A run name that says what ran: task (or policy for backend=lerobot), backend, the experiment
+    / search preset, and for a sweep's job its number and the values swept for it (the job's
+    overrides less the sweep's own)."""
+    training = config.ai.training
+    backend = training.backend or "mjx"
+    what = training.task.name or (training.lerobot.policy.type if training.HasField("lerobot") else "")
+    parts = [p for p in (what, backend) if p]
+    job = _overrides(run_dir / ".hydra")
+    parts += [o for o in job if o.split("=", 1)[0] in ("experiment", "hparams_search")]
+    if training.resume:
+        parts.append("resumed")
+    if in_sweep:
+        common = set(_overrides(run_dir.parent / ".hydra"))
+        if not common:  # the sweep dir has multirun.yaml, not .hydra/
+            common = set(_sweep_overrides(run_dir.parent))
+        swept = [o for o in job if o not in common and o.split("=", 1)[0] not in ("experiment", "hparams_search")]
+        parts.append(f"#{run_dir.name}")
+        parts += swept
+    return " ".join(parts) or config.run.name or run_dir.name
+
+
+def _sweep_overrides(sweep_dir: Path) -> list[str]:
+    import yaml
+
+    try:
+        data = yaml.safe_load((sweep_dir / "multirun.yaml").read_text())
+        return [str(o) for o in data["hydra"]["overrides"]["task"]]
+    except (OSError, yaml.YAMLError, KeyError, TypeError):
+        return []
 
 
 def run_tags(config: joshua_pb2.SystemConfig) -> dict[str, str]:
@@ -56,15 +112,21 @@ def open_tracker(config: joshua_pb2.SystemConfig):
         raise ConfigError(f"ai.tracking.backend {backend!r} is not supported; allowed: {', '.join(BACKENDS)}")
     run_dir = Path(config.run.output_dir or ".")
     parent = find_parent_run(run_dir) if config.run.output_dir else None
-    run_name = config.ai.tracking.run_name or config.run.name or run_dir.name
-    if parent:  # a sweep job: its dir is the Hydra job number, which tells siblings apart in the UI
-        run_name = f"{run_name} #{run_dir.name}"
+    run_name = config.ai.tracking.run_name or describe_run(config, run_dir, in_sweep=bool(parent))
+    tags = run_tags(config)
+    continued = resumed_run(config.ai.training.resume)
+    if continued:  # the run this one continues: a tag, and its parent unless a sweep's parent is
+        tags["resumed_from_run"] = continued
+        parent = parent or continued
     tracker = MlflowTracker(
         config.ai.tracking,
         run_name=run_name,
         parent_run_id=parent,
-        tags=run_tags(config),
+        tags=tags,
     )
+    if config.run.output_dir:
+        run_dir.mkdir(parents=True, exist_ok=True)
+        (run_dir / RUN_ID_FILE).write_text(tracker.run_id + "\n")
     # Every field, defaults included, so runs compare side by side (seed 0 vs 1) in the UI.
     tracker.log_params(  # secrets redacted: credentials come from the environment, never from the tracker
         json_format.MessageToDict(redact_config(config), always_print_fields_with_no_presence=True,

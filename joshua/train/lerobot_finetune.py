@@ -56,6 +56,28 @@ def find_resume_checkpoint(path: str) -> Path:
     )
 
 
+def usable_cores() -> int:
+    """CPU cores this process may run on (its affinity mask: a container's or taskset's share)."""
+    import os
+
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # not on Linux
+        return os.cpu_count() or 1
+
+
+def fit_workers(requested: int, cores: int | None = None) -> int:
+    """DataLoader workers for this machine: at most one per core besides the training process's own
+    (more only make the processes fight over the cores: 4 workers on 2 cores slow decoding down).
+    0 stays 0 (decode in the training process)."""
+    cores = usable_cores() if cores is None else cores
+    fitted = min(int(requested), max(cores - 1, 0))
+    if fitted != requested:
+        log.info("backend.num_workers %d → %d DataLoader worker(s): this machine lets the run use %d CPU "
+                 "core(s), and training itself needs one", requested, fitted, cores)
+    return fitted
+
+
 def pipeline_config(settings, source: ds.DatasetSource, policy_config, run_dir: Path, seed: int):
     """LeRobot's TrainPipelineConfig for this run: what its factories and checkpoint writer read."""
     from lerobot.configs.default import DatasetConfig
@@ -75,7 +97,7 @@ def pipeline_config(settings, source: ds.DatasetSource, policy_config, run_dir: 
         output_dir=run_dir,
         job_name=f"joshua_{policy_config.type}",
         seed=seed,
-        num_workers=settings.num_workers,
+        num_workers=fit_workers(settings.num_workers),
         batch_size=settings.batch_size,
         steps=settings.steps,
         log_freq=settings.log_interval,

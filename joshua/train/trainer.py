@@ -130,6 +130,52 @@ def _scalar_dict(metrics: dict[str, Any]) -> dict[str, float]:
     return {k: float(np.asarray(v)) for k, v in jax.device_get(metrics).items()}
 
 
+# Means over the episodes that ended in one update: absent (0) when none did.
+EPISODIC = ("episode_return", "episode_length", "success", "diverged")
+# Which statistic `episode_return` holds in a progress line / the objective (docs/training.md).
+STAT_WORDS = {
+    "eval": "eval return (deterministic policy)",
+    "ended": "mean return of the newest episodes that ended, {age} update(s) before the last",
+    "in_progress": "return so far of the episodes in progress (none has ended yet)",
+}
+
+
+class EpisodeStats:
+    """The episode statistic a progress line shows, never a silent 0: the means of the newest
+    update in which episodes ended, carried across updates until new ones end, or, before any
+    episode ended, the return so far of the episodes in progress (`running/*`). The per-update
+    metrics stay on the device until a log point reads them all in its one sync."""
+
+    def __init__(self) -> None:
+        self.pending: list[dict[str, Any]] = []
+        self.carried: dict[str, float] | None = None
+        self.carried_at = 0   # the update whose episodes those were
+
+    def add(self, metrics: dict[str, Any]) -> None:
+        self.pending.append({k: metrics[k] for k in ("episodes", *EPISODIC) if k in metrics})
+
+    def read(self, m: dict[str, float], update: int) -> str:
+        """Put the statistic into `m` (episode_* keys, `episode_stat_age` in updates) and say which it is."""
+        host = jax.device_get(self.pending)
+        first = update - len(host) + 1
+        self.pending = []
+        for i, per_update in reversed(list(enumerate(host))):
+            if float(per_update.get("episodes", 0)) > 0:
+                self.carried = {k: float(np.asarray(v)) for k, v in per_update.items() if k in EPISODIC}
+                self.carried_at = first + i
+                break
+        if self.carried is not None:
+            m.update(self.carried)
+            m["episode_stat_age"] = float(update - self.carried_at)
+            return "ended"
+        for name in ("episode_return", "episode_length"):
+            if f"running/{name}" in m:
+                m[name] = m[f"running/{name}"]
+        for name in EPISODIC[2:]:
+            m.pop(name, None)  # an in-progress episode has no success or divergence yet
+        return "in_progress"
+
+
 def train_mjx(config: joshua_pb2.SystemConfig, tracker) -> TrainResult:
     from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 
@@ -150,6 +196,8 @@ def train_mjx(config: joshua_pb2.SystemConfig, tracker) -> TrainResult:
     if viewer not in VIEWERS:
         raise ConfigError(f"ai.training.viewer {viewer!r}: allowed {', '.join(VIEWERS)}")
     cfg = ppo_settings(tc.ppo)
+    warn_if_gpu_sized_on_cpu(cfg)
+    enable_compilation_cache()
     run_dir = Path(tc.output_dir or config.run.output_dir or f"outputs/train_{tc.task.name}")
     run_dir.mkdir(parents=True, exist_ok=True)
     mesh = make_mesh()
@@ -235,15 +283,22 @@ def train_mjx(config: joshua_pb2.SystemConfig, tracker) -> TrainResult:
         t_log, steps_log = time.perf_counter(), int(state.env_steps)
         t_start, steps_start = t_log, steps_log
         t_wall = t_log
+        stats = EpisodeStats()
+        stat_source = "in_progress"
         for u in range(start_update, total):
             state, env_state, metrics = update(state, env_state)
+            stats.add(metrics)
             done_updates = u + 1
             last = done_updates == total
-            if u == start_update and log_every > 1 and not last:  # one extra sync: SPS excludes the compile
+            if u == start_update and not last:  # one extra sync: SPS excludes the compile
                 jax.block_until_ready(metrics)
-                t_log, steps_log = time.perf_counter(), done_updates * cfg.batch_size
+                log.info("first update %.1f s (compiling, or loading it from the compilation cache %s)",
+                         time.perf_counter() - t_wall, jax.config.jax_compilation_cache_dir or "(off)")
+                if log_every > 1:  # else this update's line is the first, and its SPS is all there is
+                    t_log, steps_log = time.perf_counter(), done_updates * cfg.batch_size
             if done_updates % log_every == 0 or last:
                 m = _scalar_dict(metrics)  # the one host sync per log interval
+                stat_source = stats.read(m, done_updates)
                 now, steps = time.perf_counter(), done_updates * cfg.batch_size
                 m["sps"] = (steps - steps_log) / max(now - t_log, 1e-9)
                 t_log, steps_log = now, steps
@@ -262,8 +317,7 @@ def train_mjx(config: joshua_pb2.SystemConfig, tracker) -> TrainResult:
                     evals = {k: v for k, v in m.items() if k.startswith("eval/")}
                     best_ckpt = ckpt.save_checkpoint(run_dir, state, {**metadata, "eval": evals}, name=ckpt.BEST_DIR)
                     t_log = time.perf_counter()  # nor is saving it
-                status = (f"{steps:,} steps  {m['sps']:,.0f} sps  return {m['episode_return']:.2f}  "
-                          f"len {m['episode_length']:.0f}")
+                status = f"{steps:,} steps  {m['sps']:,.0f} sps  " + _episode_words(m, stat_source)
                 if "success" in m:
                     status += f"  success {m['success']:.2f}"
                 if "eval/episode_return" in m:
@@ -282,28 +336,87 @@ def train_mjx(config: joshua_pb2.SystemConfig, tracker) -> TrainResult:
                 make_video(f"update_{done_updates:06d}")
             if last:
                 break
+        # named, so neither overwrites the other in the store: checkpoints/last, checkpoints/best
         if last_ckpt is not None:
-            tracker.log_artifact(str(last_ckpt), "checkpoints")
+            tracker.log_artifact(str(last_ckpt), f"{ckpt.CHECKPOINTS_DIR}/last")
+            tracker.set_tags({"checkpoint.last": last_ckpt.name})
         if best_ckpt is not None and primary:
-            tracker.log_artifact(str(best_ckpt), "checkpoints")
+            tracker.log_artifact(str(best_ckpt), f"{ckpt.CHECKPOINTS_DIR}/{ckpt.BEST_DIR}")
+            tracker.set_tags({"checkpoint.best_eval_return": f"{best_return:.4f}"})
             log.info("best eval return %.2f: %s", best_return, best_ckpt)
     if live is not None:
         live.close()
     elapsed = time.perf_counter() - t_start
     end_steps = int(jax.device_get(state.env_steps))
+    source = "none"
     if history:
         final = history[-1]
+        source = "eval" if "eval/episode_return" in final else stat_source
         objective = final.get("eval/episode_return", final.get("episode_return", float("nan")))
         if not math.isfinite(objective):
             objective = float("nan")
     sps = (end_steps - steps_start) / max(elapsed, 1e-9)
-    log.info("done: %d env steps, %.0f steps/s overall, objective %.3f, checkpoint %s",
-             end_steps, sps, objective, last_ckpt)
+    words = STAT_WORDS.get(source, "no log point").format(
+        age=int(history[-1].get("episode_stat_age", 0)) if history else 0)
+    log.info("done: %d env steps, %.0f steps/s overall, objective %.3f (%s), checkpoint %s",
+             end_steps, sps, objective, words, last_ckpt)
+    tracker.set_tags({"objective.source": source})
     tracker.log_metrics({"final/objective": objective, "final/sps": sps, "final/env_steps": float(end_steps),
                          "final/wall_s": elapsed}, step=end_steps)
     return TrainResult(objective=objective, env_steps=end_steps, run_dir=str(run_dir),
                        checkpoint=str(last_ckpt) if last_ckpt else None, history=history, videos=videos, sps=sps,
                        best_checkpoint=str(best_ckpt) if best_ckpt else None)
+
+
+def _episode_words(m: dict[str, float], source: str) -> str:
+    """The episode part of a progress line, saying which statistic it is."""
+    if source == "in_progress":
+        return f"return so far {m['episode_return']:.2f} at step {m['episode_length']:.0f} (episodes in progress)"
+    age = int(m.get("episode_stat_age", 0))
+    when = "ended in the last update" if age == 0 else f"ended {age} update(s) ago"
+    return f"return {m['episode_return']:.2f}  len {m['episode_length']:.0f} ({when})"
+
+
+# A run this big on a CPU is hours of compile-then-crawl; the quick preset is minutes.
+GPU_SIZED_ENVS = 1024
+GPU_SIZED_STEPS = 10_000_000
+
+
+def warn_if_gpu_sized_on_cpu(cfg) -> bool:
+    """One warning when JAX sees only a CPU and the run is sized for a GPU; True when it warned."""
+    if jax.default_backend() != "cpu":
+        return False
+    if cfg.num_envs < GPU_SIZED_ENVS and cfg.total_timesteps < GPU_SIZED_STEPS:
+        return False
+    log.warning("JAX sees only a CPU, and this run is sized for a GPU (%d envs, %s env steps); for a "
+                "run of minutes on a CPU use `python train.py experiment=reach_quick` (or lower "
+                "backend.num_envs / backend.total_timesteps)", cfg.num_envs, f"{cfg.total_timesteps:,}")
+    return True
+
+
+# Programs that take longer than this to compile are kept on disk between launches.
+COMPILE_CACHE_MIN_SECONDS = 1.0
+
+
+def enable_compilation_cache(directory: str | Path | None = None) -> Path | None:
+    """JAX's persistent compilation cache, so a second launch (or a sweep's next job) loads the
+    compiled update instead of compiling it again. `JOSHUA_JAX_CACHE` overrides the folder
+    (default outputs/jax_cache; "off" disables it). The first setting in a process wins: JAX reads
+    it at its first compile."""
+    import os
+
+    chosen = os.environ.get("JOSHUA_JAX_CACHE", str(directory or Path("outputs") / "jax_cache"))
+    if chosen.lower() in ("off", "none", ""):
+        return None
+    path = Path(chosen).resolve()
+    if jax.config.jax_compilation_cache_dir:  # set already (by the user, or an earlier run here)
+        return Path(jax.config.jax_compilation_cache_dir)
+    path.mkdir(parents=True, exist_ok=True)
+    jax.config.update("jax_compilation_cache_dir", str(path))
+    jax.config.update("jax_persistent_cache_min_compile_time_secs", COMPILE_CACHE_MIN_SECONDS)
+    jax.config.update("jax_persistent_cache_min_entry_size_bytes", 0)
+    log.debug("jax compilation cache: %s", path)
+    return path
 
 
 def _video_camera(env) -> str | None:

@@ -60,9 +60,15 @@ def collect(
 
 def episode_metrics(traj: dict[str, Any], axis_name: str | None = None) -> dict[str, jax.Array]:
     """Means over the episodes that ended in this rollout (episode_*, success) and over all
-    steps (reward/*); summed over devices first when sharded."""
+    steps (reward/*); summed over devices first when sharded. `running/episode_return` and
+    `running/episode_length`: the mean over all envs of the episode in progress at the unroll's
+    last step (its return so far), which exists even when no episode ended in this unroll."""
     done = traj["done"]
-    sums = {"episodes": jnp.sum(done), "steps": jnp.asarray(done.size, jnp.float32)}
+    sums = {"episodes": jnp.sum(done), "steps": jnp.asarray(done.size, jnp.float32),
+            "envs": jnp.asarray(done.shape[-1], jnp.float32)}
+    for name in ("episode_return", "episode_length"):
+        if name in traj["metrics"]:
+            sums[f"running/{name}"] = jnp.sum(traj["metrics"][name][-1])
     for name, value in traj["metrics"].items():
         if name.startswith("reward/"):
             sums[name] = jnp.sum(value)
@@ -75,7 +81,9 @@ def episode_metrics(traj: dict[str, Any], axis_name: str | None = None) -> dict[
     for name, value in sums.items():
         if name.startswith("reward/"):
             out[name] = value / sums["steps"]
-        elif name not in ("episodes", "steps"):
+        elif name.startswith("running/"):
+            out[name] = value / sums["envs"]
+        elif name not in ("episodes", "steps", "envs"):
             out[name] = value / episodes
     return out
 
