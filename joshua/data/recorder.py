@@ -186,7 +186,7 @@ class RecordingSession:
                 return f"already recording episode {self._episode_index}"
             if command in (Command.SAVE, Command.DISCARD) and state != State.RECORDING:
                 return f"not recording (state {state.value})"
-            note = ""
+            note, last = "", False
             if command == Command.SAVE and self.store.discard_failed and self._info.get("success") is False:
                 command, note = Command.DISCARD, " (the robot reported success false; discard_failed)"
                 self.stats.failed_discarded += 1
@@ -206,6 +206,16 @@ class RecordingSession:
             elif command == Command.STOP:
                 self._state = State.STOPPED
             self._queue.put(item)
+            # The last of num_episodes saved, by the operator or automatically: the session is over
+            # (a manual save would otherwise leave it idle, waiting for a "start" nobody sends).
+            last = bool(isinstance(item, _Save) and self.store.num_episodes
+                        and self._saves_requested >= self.store.num_episodes)
+            if last:
+                self._state = State.STOPPED
+                self._queue.put(Command.STOP)
+        if last:
+            log.info("episode %d is the last of num_episodes %d: the session ends once it is saved",
+                     self._episode_index, self.store.num_episodes)
         if note:
             log.info("episode %d discarded%s", self._episode_index, note)
         return f"{command.value}: ok{note}"
@@ -467,9 +477,25 @@ class ProgressLine:
             from rich.console import Console
             from rich.live import Live
 
+            self._stderr = sys.stderr
             self._live = Live(self.text(), console=Console(stderr=True), refresh_per_second=4, transient=False)
             self._live.__enter__()
+            self._route_logs_through(self._live)
         return self
+
+    def _route_logs_through(self, live: object) -> None:
+        """Log lines go above the live line, not over it: Rich handlers print through the Live's
+        console, stream handlers write to the stderr the Live redirects (it reprints the line after)."""
+        from rich.logging import RichHandler
+
+        self._restore: list[tuple[logging.Handler, str, object]] = []
+        for handler in logging.getLogger().handlers:
+            if isinstance(handler, RichHandler):
+                self._restore.append((handler, "console", handler.console))
+                handler.console = live.console
+            elif isinstance(handler, logging.StreamHandler) and handler.stream in (sys.__stderr__, self._stderr):
+                self._restore.append((handler, "stream", handler.stream))
+                handler.setStream(sys.stderr)
 
     def update(self) -> None:
         if self._live is not None:
@@ -480,6 +506,11 @@ class ProgressLine:
 
     def __exit__(self, *exc: object) -> None:
         if self._live is not None:
+            for handler, attr, value in getattr(self, "_restore", []):
+                if attr == "console":
+                    handler.console = value
+                else:
+                    handler.setStream(value)
             self._live.__exit__(None, None, None)
 
 

@@ -3,11 +3,14 @@
 `ScriptedTeleop` publishes smooth, deterministic joint targets (a sum of slow sines around each
 joint's default position, inside its limits) on robot.command_topic at a fixed rate — the
 "operator" of tests, benches and demos. `KeyboardTeleop` holds a target per joint that keys move
-(1–7 pick a joint, +/- or w/s move it, 0 goes home) and publishes it at the same rate, as a leader
-arm would. Both publish std_msgs/Float64MultiArray in robot.joints order.
+(1..N pick a joint for an N-joint robot, [ / ] step through them, +/- or w/s move it, 0 goes home),
+shows the selected joint and the targets after every key, and publishes them at the same rate, as a
+leader arm would. Both publish std_msgs/Float64MultiArray in robot.joints order.
 
-Run beside a recorder: `python -m joshua.ros.teleop scripted` (or `keyboard`), optionally
-`--config preset.pbtxt` for another robot.
+Run beside a running robot, e.g. the simulated arm (`python -m joshua.ros.sim_robot`) or a recorder
+that starts it (`python record.py ai.data_store.teleop=''`): `python -m joshua.ros.teleop keyboard`
+(or `scripted`), optionally `--config preset.pbtxt` for another robot. Without a robot listening on
+robot.command_topic the keys move nothing, and it says so.
 """
 
 from __future__ import annotations
@@ -80,16 +83,31 @@ class ScriptedTeleop(_Teleop):
 
 
 class KeyboardTeleop(_Teleop):
-    """Keys move one joint at a time; the target is published continuously."""
-
-    HELP = "teleop keys: 1-9 pick joint, +/w raise, -/s lower, 0 home"
+    """Keys move one joint at a time; the target is published continuously. Digits 1..9 pick one of
+    the first nine joints, [ and ] step through all of them; every key that changes something logs
+    the selected joint and the targets (`status()`), so the operator sees what a key did."""
 
     def __init__(self, config: joshua_pb2.SystemConfig, rate_hz: float = DEFAULT_RATE_HZ, step_fraction: float = 0.02):
         super().__init__(config, "keyboard_teleop", rate_hz)
+        self.names = [j.name for j in config.robot.joints]
         self.q = self.home.copy()
         self.step = step_fraction * (self.upper - self.lower)
         self.joint = 0
         self._lock = threading.Lock()
+
+    def help(self) -> str:
+        n = len(self.q)
+        pick = "1 picks the joint" if n == 1 else f"1-{min(n, 9)} pick a joint"
+        return (f"keyboard teleop ({n} joints: {', '.join(f'{i + 1} {name}' for i, name in enumerate(self.names))}): "
+                f"{pick}, [ / ] previous / next, +/w raise, -/s lower, 0 home")
+
+    def status(self) -> str:
+        """The selected joint and every target, the selected one in [brackets]."""
+        with self._lock:
+            i, q = self.joint, self.q.copy()
+        targets = " ".join(f"[{v:+.3f}]" if k == i else f"{v:+.3f}" for k, v in enumerate(q))
+        return (f"joint {i + 1}/{len(q)} {self.names[i]} {q[i]:+.3f} "
+                f"(limits {self.lower[i]:+.3f}..{self.upper[i]:+.3f}) | targets {targets}")
 
     def target(self, t: float) -> np.ndarray:
         with self._lock:
@@ -97,8 +115,14 @@ class KeyboardTeleop(_Teleop):
 
     def handle_key(self, key: str) -> bool:
         with self._lock:
-            if key.isdigit() and key != "0" and int(key) <= len(self.q):
+            n = len(self.q)
+            if key.isdigit() and key != "0":
+                if int(key) > n:  # taken (not left to other handlers) and said, not silently dropped
+                    log.warning("key %s: this robot has %d joint%s (1-%d pick one)", key, n, "s" * (n > 1), min(n, 9))
+                    return True
                 self.joint = int(key) - 1
+            elif key in ("[", "]"):
+                self.joint = (self.joint + (1 if key == "]" else -1)) % n
             elif key in "+=w":
                 self.q[self.joint] = min(self.upper[self.joint], self.q[self.joint] + self.step[self.joint])
             elif key in "-_s":
@@ -107,6 +131,7 @@ class KeyboardTeleop(_Teleop):
                 self.q = self.home.copy()
             else:
                 return False
+        log.info("%s", self.status())
         return True
 
 
@@ -250,8 +275,10 @@ def make_teleop(config: joshua_pb2.SystemConfig) -> _Teleop | None:
     if kind == "scripted":
         return ScriptedTeleop(config, rate)
     if kind == "keyboard":
-        log.info(KeyboardTeleop.HELP)
-        return KeyboardTeleop(config, rate)
+        teleop = KeyboardTeleop(config, rate)
+        log.info(teleop.help())
+        log.info("%s", teleop.status())
+        return teleop
     if kind == "ee_keyboard":
         teleop = EndEffectorTeleop(config, rate)
         log.info(teleop.help())
@@ -309,6 +336,17 @@ class TerminalKeys:
             termios.tcsetattr(sys.stdin.fileno(), termios.TCSADRAIN, self._saved)
 
 
+def _warn_without_robot(teleop: _Teleop, topic: str, after_s: float = 2.0) -> None:
+    """Once, `after_s` in: a warning when nothing subscribes to the command topic (no robot runs)."""
+    def check() -> None:
+        timer.cancel()
+        if teleop._pub.get_subscription_count() == 0:
+            log.warning("nothing listens on %s: the keys move no robot. Start one first, e.g. the simulated "
+                        "arm: python -m joshua.ros.sim_robot (or python record.py ai.data_store.teleop='')", topic)
+
+    timer = teleop.node.create_timer(after_s, check)
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description="Drive the robot from a script or the keyboard.")
     parser.add_argument("kind", choices=[t for t in TELEOPS if t])
@@ -333,6 +371,7 @@ def main(argv: list[str] | None = None) -> int:
     config.ai.data_store.teleop = args.kind
     config.ai.data_store.fps = args.rate
     teleop = make_teleop(config)
+    _warn_without_robot(teleop, config.robot.command_topic)
     keys = TerminalKeys([teleop.handle_key] if hasattr(teleop, "handle_key") else [])
     try:
         with keys:
