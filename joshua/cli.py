@@ -9,7 +9,9 @@ applied to the loaded message; anything else is Hydra's. `--help` prints a short
 from __future__ import annotations
 
 import contextlib
+import io
 import logging
+import os
 import sys
 from collections.abc import Callable
 from pathlib import Path
@@ -100,6 +102,48 @@ def _quiet_known_noise(level: str) -> None:
         logging.getLogger(name).setLevel(logging.ERROR)
     for pattern in _HARMLESS_WARNINGS:
         warnings.filterwarnings("ignore", message=pattern)
+    # SVT-AV1 (LeRobot's default video codec) prints its banner and settings for every episode it
+    # encodes; 1 = errors only. FFmpeg's own log through PyAV likewise.
+    os.environ.setdefault("SVT_LOG", "1")
+    with contextlib.suppress(ImportError):
+        import av.logging
+
+        av.logging.set_level(av.logging.ERROR)
+
+
+class _DropLines(io.TextIOBase):
+    """A stdout that drops lines starting with `prefixes` and passes the rest through."""
+
+    def __init__(self, target, prefixes: tuple[str, ...]):
+        self.target, self.prefixes, self._buffer = target, prefixes, ""
+
+    def write(self, text: str) -> int:
+        self._buffer += text
+        *lines, self._buffer = self._buffer.split("\n")
+        for line in lines:
+            if not line.startswith(self.prefixes):
+                self.target.write(line + "\n")
+        return len(text)
+
+    def flush(self) -> None:
+        if self._buffer and not self._buffer.startswith(self.prefixes):
+            self.target.write(self._buffer)
+        self._buffer = ""
+        self.target.flush()
+
+
+def _import_quietly(module: str) -> None:
+    """Import `module` now, without the lines MJX prints when the optional `warp` back end is
+    absent ("Failed to import warp: ..."): a CPU/GPU run never uses it. Only where it is installed
+    and not imported yet."""
+    import importlib.util
+
+    if module in sys.modules or importlib.util.find_spec(module.split(".")[0]) is None:
+        return
+    quiet = _DropLines(sys.stdout, ("Failed to import warp", "Failed to import mujoco_warp"))
+    with contextlib.redirect_stdout(quiet), contextlib.suppress(Exception):
+        importlib.import_module(module)
+    quiet.flush()
 
 
 def setup_logging(level: str = "INFO") -> None:
@@ -121,6 +165,10 @@ def setup_logging(level: str = "INFO") -> None:
 def dispatch(config: SystemConfig) -> object:
     """Run whatever the config's operation_mode says."""
     runner = RUNNERS.get(config.operation_mode)
+    # training and evaluation import MJX anyway (infer.py does not, and does not pay for it here)
+    quiet = logging.getLevelName((config.run.log_level or "INFO").upper()) != logging.DEBUG
+    if quiet and config.operation_mode in (joshua_pb2.TRAINING, joshua_pb2.EVALUATION):
+        _import_quietly("mujoco.mjx")
     if runner is None:
         mode = config.operation_mode
         name = OperationMode.Name(mode) if mode in OperationMode.values() else str(mode)

@@ -136,3 +136,18 @@ def test_s3_preset_has_its_own_base_path():
     composed = [compose_system_config("record", [f"data_store={d}"]).ai.data_store.base_path
                 for d in ("lerobot", "lerobot_s3")]
     assert composed[0] != composed[1]
+
+
+def test_known_start_up_noise_is_quiet_unless_debug():
+    probe = ("import logging, sys; from joshua.cli import setup_logging, _import_quietly; "
+             "setup_logging(sys.argv[1]); _import_quietly('mujoco.mjx'); import jax; jax.devices(); "
+             "print('mjx' if 'mujoco.mjx' in sys.modules else 'no mjx')")
+    quiet = subprocess.run([sys.executable, "-c", probe, "INFO"], cwd=REPO, capture_output=True, text=True,
+                           timeout=120)
+    assert quiet.returncode == 0, quiet.stderr
+    assert quiet.stdout.strip().endswith("mjx")
+    noisy = ("Failed to import warp", "Failed to import mujoco_warp", "Unable to initialize backend 'tpu'")
+    assert not [n for n in noisy if n in quiet.stdout + quiet.stderr]
+    debug = subprocess.run([sys.executable, "-c", probe, "DEBUG"], cwd=REPO, capture_output=True, text=True,
+                           timeout=120)
+    assert "Unable to initialize backend 'tpu'" in debug.stderr  # still there for whoever asks
