@@ -87,9 +87,19 @@ RUNNERS: dict[int, Callable[[SystemConfig], object]] = {
 # Start-up lines every launch prints that say nothing about this run: optional accelerator
 # back ends that are absent here (warp, TPU), and per-episode codec chatter. Shown with
 # run.log_level=DEBUG.
-_HARMLESS_LOGGERS = ("jax._src.xla_bridge", "jax._src.cloud_tpu_init", "warp", "libav", "torchcodec",
-                     "lerobot.datasets.video_utils", "PIL", "matplotlib", "urllib3", "fsspec", "s3fs",
-                     "botocore", "git.cmd", "numexpr")
+_HARMLESS_LOGGERS = {
+    "jax._src.xla_bridge": logging.ERROR,        # "Unable to initialize backend 'tpu'" on every CPU/GPU start
+    "jax._src.cloud_tpu_init": logging.ERROR,
+    "warp": logging.ERROR,
+    "libav": logging.ERROR,
+    "torchcodec": logging.ERROR,
+    "datasets": logging.WARNING,                 # "JAX version ... available"
+    "lerobot.configs.video": logging.WARNING,    # "Using video codec: ..." per camera per episode
+    "lerobot.datasets.video_utils": logging.WARNING,
+    "PIL": logging.WARNING, "matplotlib": logging.WARNING, "urllib3": logging.WARNING,
+    "fsspec": logging.WARNING, "s3fs": logging.WARNING, "botocore": logging.WARNING,
+    "git.cmd": logging.WARNING, "numexpr": logging.WARNING,
+}
 _HARMLESS_WARNINGS = (r".*torchcodec.*", r".*[Ww]arp.*", r".*TPU.*", r".*video decoding.*pyav.*")
 
 
@@ -98,8 +108,8 @@ def _quiet_known_noise(level: str) -> None:
 
     if logging.getLevelName(level) == logging.DEBUG:
         return
-    for name in _HARMLESS_LOGGERS:
-        logging.getLogger(name).setLevel(logging.ERROR)
+    for name, floor in _HARMLESS_LOGGERS.items():
+        logging.getLogger(name).setLevel(floor)
     for pattern in _HARMLESS_WARNINGS:
         warnings.filterwarnings("ignore", message=pattern)
     # SVT-AV1 (LeRobot's default video codec) prints its banner and settings for every episode it

@@ -151,3 +151,14 @@ def test_known_start_up_noise_is_quiet_unless_debug():
     debug = subprocess.run([sys.executable, "-c", probe, "DEBUG"], cwd=REPO, capture_output=True, text=True,
                            timeout=120)
     assert "Unable to initialize backend 'tpu'" in debug.stderr  # still there for whoever asks
+
+
+@pytest.mark.slow
+def test_recording_prints_no_per_episode_codec_lines(tmp_path):
+    done = run("record.py", "ai.data_store.episode_time_s=1", f"ai.data_store.base_path={tmp_path / 'ds'}",
+               f"hydra.run.dir={tmp_path / 'run'}", cwd=tmp_path, timeout=240)
+    assert done.returncode == 0, done.stderr[-3000:]
+    text = done.stdout + done.stderr
+    assert "episode 1 saved" in text
+    for noise in ("Using video codec", "JAX version", "Svt[info]", "\x1b["):
+        assert noise not in text
