@@ -247,6 +247,16 @@ def apply_overrides(config: SystemConfig, overrides: list[str]) -> SystemConfig:
                                   f"valid fields: {', '.join(names)}")
             last = i == len(parts) - 1
             is_map = field.message_type is not None and field.message_type.GetOptions().map_entry
+            if (field.message_type is not None and field.message_type.full_name == "google.protobuf.Struct"
+                    and not field.is_repeated and not last):  # free-form (custom_params): any key, YAML value
+                import yaml
+
+                entry = ".".join(parts[i + 1:])
+                try:
+                    getattr(message, name)[entry] = yaml.safe_load(text) if text else ""
+                except (yaml.YAMLError, ValueError, TypeError) as err:
+                    raise ConfigError(f"{key}={text}: not a value a Struct holds ({err})") from err
+                break
             if is_map and not last:  # the rest is the entry's key, dots and all (client_kwargs.endpoint_url)
                 entry = ".".join(parts[i + 1:])
                 value = _parse_value(text, field.message_type.fields_by_name["value"], key)

@@ -88,3 +88,13 @@ def test_readme_plugin_not_importable_is_a_config_error(tmp_path):
     (tmp_path / "my_model.pbtxt").write_text(preset.replace("with_sim: true", "with_sim: false dry_run: true"))
     done = run_infer(tmp_path, "--config", str(tmp_path / "my_model.pbtxt"))
     assert done.returncode == 2 and "ai.model.target: cannot import 'my_package.my_model.MyModel'" in done.stderr
+
+
+def test_readme_override_example_sets_the_plugin_param():
+    from joshua.cli import apply_overrides
+    from joshua.config import parse_pbtxt
+
+    _, preset = blocks()
+    shown = re.search(r"--config my_model\.pbtxt ([^`]+)`", section()).group(1).split()
+    config = apply_overrides(parse_pbtxt(preset), shown)
+    assert config.run.duration_s == 20 and config.ai.model.custom_params["gain"] == 0.5
