@@ -149,8 +149,7 @@ def strip_part(args: argparse.Namespace) -> None:
     from joshua.control.episodes import TaskEpisodes
     from joshua.models import ModelConfig, ModelType, build_model
     from joshua.models.observation import Observation
-    from joshua.ros.sim_robot import SimRobot
-    from joshua.ros.sim_robot import DEFAULT_MJCF
+    from joshua.ros.sim_robot import DEFAULT_MJCF, SimRobot
 
     names = ["shoulder_pan", "shoulder_lift", "elbow", "wrist_1", "wrist_2", "wrist_3", "gripper"]
     sim = SimRobot(DEFAULT_MJCF, names)
@@ -160,7 +159,7 @@ def strip_part(args: argparse.Namespace) -> None:
     renderer = sim.make_renderer(240, 240)
     substeps = round(0.04 / sim.timestep)
     frames, t = [], 0.0
-    for step in range(int(episodes.episode_s / 0.04)):
+    for _ in range(int(episodes.episode_s / 0.04)):
         obs = Observation(joint_names=names, joint_positions=sim.positions(), joint_velocities=sim.velocities(),
                           extras={"target_position": np.asarray(status.goal), "object_pose": episodes.box()})
         sim.set_targets(model.forward(obs)["actions"])

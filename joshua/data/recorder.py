@@ -22,6 +22,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from joshua.config import ConfigError
+from joshua.config.secrets import redact_value, secret_name
 from joshua.data.episodes import DatasetSchema, EpisodeInfo, EpisodeMeta, EpisodeWriter, Frame, StorageError
 from joshua.data.storage import IdentityConflict, RemoteStore, Uploader, check_writable, storage_options
 from joshua.data.writers import make_writer
@@ -541,7 +542,9 @@ def unuploaded_message(config: joshua_pb2.SystemConfig, session: RecordingSessio
     root, url = dataset_root(config), store.storage.url
     missing = session.stats.unuploaded
     last = session.stats.errors[-1] if session.stats.errors else "the upload did not finish in time"
-    options = " ".join(f"--option {k}={v}" for k, v in sorted(store.storage.options.items()))
+    # a credential in the options is never printed: the upload command reads it from the environment
+    options = " ".join(f"--option {k}={redact_value(v)}" for k, v in sorted(store.storage.options.items())
+                       if not secret_name(k))
     return (
         f"{len(missing)} of {session.writer.num_episodes} episode(s) are not uploaded to {url} "
         f"(episodes {', '.join(map(str, missing))}; last error: {last}). They are complete in {root}. "

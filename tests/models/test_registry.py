@@ -14,6 +14,7 @@ from hydra.utils import instantiate
 from joshua.cli import main as cli_main
 from joshua.config import ConfigError, finalize, parse_pbtxt
 from joshua.config.compose import compose, compose_system_config
+from joshua.config.validate import apply_defaults
 from joshua.models import ModelBase, ModelRegistry, ModelType, Observation, RandomNoiseModel, build_model
 
 
@@ -52,7 +53,11 @@ def test_registry_and_hydra_target_give_the_same_class_and_config():
     via_hydra = instantiate(cfg.ai.model)
     via_registry = build_model(compose_system_config("infer").ai.model)
     assert type(via_hydra) is type(via_registry) is RandomNoiseModel
-    assert via_hydra.config == via_registry.config
+    # The registry's config is the finalized one: the YAML's fields plus the defaults finalize fills
+    # (the guard's max_chunk_age_ms, model_deadline_ms); the same defaults on Hydra's give it.
+    system = compose_system_config("infer")
+    system.ai.model.CopyFrom(via_hydra.config)
+    assert apply_defaults(system).ai.model == via_registry.config
 
 
 def test_target_that_disagrees_with_type_is_rejected():
