@@ -94,6 +94,7 @@ _HARMLESS_LOGGERS = {
     "libav": logging.ERROR,
     "torchcodec": logging.ERROR,
     "datasets": logging.WARNING,                 # "JAX version ... available"
+    "diffusers": logging.ERROR,                  # "Flax classes are deprecated" from schedulers LeRobot builds
     "lerobot.configs.video": logging.WARNING,    # "Using video codec: ..." per camera per episode
     "lerobot.datasets.video_utils": logging.WARNING,
     "PIL": logging.WARNING, "matplotlib": logging.WARNING, "urllib3": logging.WARNING,
@@ -115,6 +116,7 @@ def _quiet_known_noise(level: str) -> None:
     # SVT-AV1 (LeRobot's default video codec) prints its banner and settings for every episode it
     # encodes; 1 = errors only. FFmpeg's own log through PyAV likewise.
     os.environ.setdefault("SVT_LOG", "1")
+    os.environ.setdefault("DIFFUSERS_VERBOSITY", "error")  # diffusers sets its own level when first imported
     with contextlib.suppress(ImportError):
         import av.logging
 
