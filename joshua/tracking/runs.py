@@ -70,13 +70,27 @@ def describe_run(config: joshua_pb2.SystemConfig, run_dir: Path, in_sweep: bool)
     if training.resume:
         parts.append("resumed")
     if in_sweep:
-        common = set(_overrides(run_dir.parent / ".hydra"))
-        if not common:  # the sweep dir has multirun.yaml, not .hydra/
-            common = set(_sweep_overrides(run_dir.parent))
-        swept = [o for o in job if o not in common and o.split("=", 1)[0] not in ("experiment", "hparams_search")]
+        fixed = _fixed_keys(_sweep_overrides(run_dir.parent))
+        swept = [o for o in job if _key(o) not in fixed and _key(o) not in ("experiment", "hparams_search")]
         parts.append(f"#{run_dir.name}")
         parts += swept
     return " ".join(parts) or config.run.name or run_dir.name
+
+
+def _key(override: str) -> str:
+    return override.split("=", 1)[0].lstrip("+~")
+
+
+def _fixed_keys(sweep_overrides: list[str]) -> set[str]:
+    """The keys a sweep gave one value for every job (not `a=1,2`, `choice(...)`, `range(...)`):
+    the rest of a job's overrides (those and the keys a sweeper such as Optuna chose) are its own."""
+    from hydra.core.override_parser.overrides_parser import OverridesParser
+
+    try:
+        parsed = OverridesParser.create().parse_overrides(sweep_overrides)
+    except Exception:  # an override Hydra itself accepted but this parser does not: name nothing fixed
+        return set()
+    return {o.key_or_group for o in parsed if not o.is_sweep_override()}
 
 
 def _sweep_overrides(sweep_dir: Path) -> list[str]:
