@@ -85,8 +85,12 @@ def test_ctrl_c_is_one_line_and_a_killed_run_and_the_compile_is_kept(tmp_path):
     from mlflow import MlflowClient
 
     db, cache = tmp_path / "mlflow.db", tmp_path / "jax_cache"
+    # A suite started in the background hands its children SIGINT ignored: the child puts Python's
+    # handler back before it runs train.py as __main__.
+    restore_sigint = ("import runpy, signal, sys; signal.signal(signal.SIGINT, signal.default_int_handler); "
+                      "sys.argv = sys.argv[1:]; runpy.run_path(sys.argv[0], run_name='__main__')")
     proc = subprocess.Popen(
-        [sys.executable, str(REPO_ROOT / "train.py"), "task=reach", "backend.num_envs=8", "backend.num_steps=8",
+        [sys.executable, "-c", restore_sigint, str(REPO_ROOT / "train.py"), "task=reach", "backend.num_envs=8", "backend.num_steps=8",
          "backend.num_minibatches=2", "backend.update_epochs=1", "backend.total_timesteps=100000000",
          "ai.training.log_interval=1", f"hydra.run.dir={tmp_path / 'run'}", f"tracking.uri=sqlite:///{db}"],
         cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
