@@ -8,8 +8,10 @@ import os
 import random
 import re
 import signal
+import socket
 import subprocess
 import sys
+import threading
 import time
 
 import numpy as np
@@ -166,9 +168,35 @@ def test_a_failed_upload_exits_nonzero_and_the_next_start_completes_it(tmp_path,
         return save_pbtxt(config, tmp_path / f"{name}.pbtxt")
 
     creds = {**env(), "AWS_ACCESS_KEY_ID": "testing", "AWS_SECRET_ACCESS_KEY": "testing"}
+    # Nothing listening at all is refused before recording (joshua.config.paths.check_endpoints);
+    # an endpoint that accepts connections but answers no S3 lets the session record, then every
+    # upload fails.
     down = f"http://127.0.0.1:{free_port()}"
-    result = subprocess.run([sys.executable, "record.py", "--config", str(pbtxt(down, 1, "run1"))],
+    result = subprocess.run([sys.executable, "record.py", "--config", str(pbtxt(down, 1, "run0"))],
                             cwd=repo_root, capture_output=True, text=True, timeout=240, env=creds)
+    assert result.returncode == 2 and "nothing listens at 127.0.0.1" in result.stderr, result.stderr[-2000:]
+    broken = socket.socket()
+    broken.bind(("127.0.0.1", 0))
+    broken.listen(16)
+    stop = threading.Event()
+
+    def hang_up() -> None:
+        broken.settimeout(0.2)
+        while not stop.is_set():
+            try:
+                broken.accept()[0].close()
+            except OSError:
+                continue
+
+    threading.Thread(target=hang_up, daemon=True).start()
+    try:
+        result = subprocess.run(
+            [sys.executable, "record.py", "--config",
+             str(pbtxt(f"http://127.0.0.1:{broken.getsockname()[1]}", 1, "run1"))],
+            cwd=repo_root, capture_output=True, text=True, timeout=240, env=creds)
+    finally:
+        stop.set()
+        broken.close()
     output = result.stdout + result.stderr
     assert result.returncode == 1, output[-3000:]
     assert "1 of 1 episode(s) are not uploaded to s3://joshua-datasets/ds" in output
