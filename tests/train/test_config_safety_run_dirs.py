@@ -65,7 +65,8 @@ def test_resume_continues_in_place(first_run, tmp_path):
     assert proc.returncode == 0, proc.stderr[-3000:]
     steps = sorted(p.name for p in (continued / "checkpoints").glob("step_*"))
     assert steps == [f"step_{UPDATE:012d}", f"step_{2 * UPDATE:012d}"]
-    assert not (tmp_path / "outputs").exists()
+    # no new run dir: at most JAX's compilation cache (outputs/jax_cache) appears beside it
+    assert not [p for p in (tmp_path / "outputs").glob("*") if p.name != "jax_cache"]
 
 
 def test_inference_from_a_pbtxt_never_overwrites_summary_json(tmp_path):
