@@ -24,40 +24,19 @@ from trajectory_msgs.msg import JointTrajectory  # noqa: E402
 from bench.redteam_models import ThreadKiller, outputs  # noqa: E402
 from joshua.config import finalize  # noqa: E402
 from joshua.ros import io as rosio  # noqa: E402
-from joshua.ros.inference_node import InferenceNode  # noqa: E402
+from tests.ros import test_inference_node as _node_tests  # noqa: E402
 from tests.ros.test_inference_node import (  # noqa: E402
     JOINTS,
-    Harness,
     ScriptedModel,
     constant,
     make_config,
     prefix,
 )
 
+run = _node_tests.run  # the node + harness fixture, shared with test_inference_node
+
 pytestmark = pytest.mark.ros
 
-
-@pytest.fixture
-def run(graph):
-    """run(config, model, output_cls) → (node, harness), as in test_inference_node; torn down after."""
-    made = []
-
-    def start(config, model, output_cls=Float64MultiArray, stream=True, hz=100.0):
-        node = InferenceNode(config, model=model, context=graph.context, log_period_s=0.2)
-        graph.add(node)
-        harness = Harness(graph, config, output_cls)
-        made.append((node, harness))
-        harness.wait_connected(node)
-        node.start()
-        if stream:
-            harness.stream_joints(hz)
-        return node, harness
-
-    yield start
-    for node, harness in made:
-        harness.close()
-        node.stop()
-        graph.remove(node)
 
 VMAX = np.array([1.0, 0.5, 0.05])
 MEASURED = np.array([0.1, 0.2, 0.01])  # what the harness publishes as the joint state
