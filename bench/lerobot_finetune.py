@@ -85,7 +85,9 @@ def steady_rate(points: list[tuple[int, float]], batch: int) -> float:
     return (s1 - s0) * batch / max(t1 - t0, 1e-9)
 
 
-def run_ours(args, dataset: Path, checkpoint: Path, out_dir: Path) -> dict[str, Any]:
+def run_ours(args, dataset: Path, checkpoint: Path | None, out_dir: Path, policy_type: str = "",
+             overrides: dict[str, Any] | None = None) -> dict[str, Any]:
+    """Our loop: fine-tune `checkpoint`, or (checkpoint None) train `policy_type` from scratch."""
     from joshua.proto import joshua_pb2
     from joshua.tracking import NullTracker
     from joshua.train.lerobot_finetune import train_lerobot
@@ -94,7 +96,11 @@ def run_ours(args, dataset: Path, checkpoint: Path, out_dir: Path) -> dict[str, 
     training = config.ai.training
     training.backend, training.seed, training.output_dir = "lerobot", args.seed, str(out_dir)
     settings = training.lerobot
-    settings.policy.path = str(checkpoint)
+    if checkpoint is not None:
+        settings.policy.path = str(checkpoint)
+    settings.policy.type = policy_type
+    if overrides:
+        settings.policy.overrides.update(overrides)
     settings.dataset.root = str(dataset)
     settings.steps, settings.batch_size, settings.num_workers = args.steps, args.batch_size, args.num_workers
     settings.log_interval, settings.save_interval = args.log_every, args.steps
@@ -117,10 +123,16 @@ def run_ours(args, dataset: Path, checkpoint: Path, out_dir: Path) -> dict[str, 
     }
 
 
-def run_stock(args, dataset: Path, checkpoint: Path, out_dir: Path) -> dict[str, Any]:
+def run_stock(args, dataset: Path, checkpoint: Path | None, out_dir: Path, policy_type: str = "",
+              overrides: dict[str, Any] | None = None) -> dict[str, Any]:
+    """`lerobot-train` as a subprocess, the same policy, data and settings as `run_ours`."""
+    from joshua.train.finetune.policy import override_args
+
+    policy = [f"--policy.path={checkpoint}"] if checkpoint is not None else [f"--policy.type={policy_type}"]
     command = [
         sys.executable, "-m", "lerobot.scripts.lerobot_train",
-        f"--policy.path={checkpoint}", f"--policy.device={args.device.split(':')[0]}", "--policy.push_to_hub=false",
+        *policy, *override_args(overrides or {}, "policy."),
+        f"--policy.device={args.device.split(':')[0]}", "--policy.push_to_hub=false",
         f"--dataset.repo_id=local/{dataset.name}", f"--dataset.root={dataset}",
         f"--batch_size={args.batch_size}", f"--steps={args.steps}", f"--num_workers={args.num_workers}",
         f"--log_freq={args.log_every}", f"--seed={args.seed}", "--save_checkpoint=false", "--wandb.enable=false",

@@ -125,24 +125,35 @@ def check_fields(data: Mapping[str, Any], descriptor: Descriptor, path: str = ""
             _check_value(value, field, here)
 
 
-def _to_proto_keys(data: Any) -> Any:
-    """Rename `_target_` to `target` and drop nulls, recursively."""
-    if isinstance(data, Mapping):
-        return {
-            ("target" if k == HYDRA_TARGET_KEY else k): _to_proto_keys(v)
-            for k, v in data.items()
-            if v is not None
-        }
-    if isinstance(data, list | tuple):
-        return [_to_proto_keys(v) for v in data]
-    return data
+def _to_proto_keys(data: Mapping[str, Any], descriptor: Descriptor) -> dict[str, Any]:
+    """Rename `_target_` to `target` and drop nulls ("leave unset"), recursively."""
+    out = {}
+    for key, value in data.items():
+        name = "target" if key == HYDRA_TARGET_KEY else key
+        if value is not None:
+            out[name] = _proto_value(value, descriptor.fields_by_name.get(name))
+    return out
+
+
+def _proto_value(value: Any, field: FieldDescriptor | None) -> Any:
+    message = field.message_type if field is not None else None
+    if message is None or message.full_name in _FREE_FORM_TYPES:
+        # scalars as they are; inside a free-form Struct (policy overrides, solver settings) a null
+        # is a value, e.g. a LeRobot config field set to None, and is kept
+        return value
+    if message.GetOptions().map_entry:
+        entry = message.fields_by_name["value"]
+        return {k: _proto_value(v, entry) for k, v in value.items() if v is not None}
+    if field.is_repeated:
+        return [_to_proto_keys(v, message) for v in value]
+    return _to_proto_keys(value, message)
 
 
 def dict_to_message(data: Mapping[str, Any], message: Message) -> Message:
     """Fill `message` from `data`, with path-aware errors; returns the message."""
     check_fields(data, message.DESCRIPTOR)
     try:
-        json_format.ParseDict(_to_proto_keys(data), message)
+        json_format.ParseDict(_to_proto_keys(data, message.DESCRIPTOR), message)
     except json_format.ParseError as err:  # anything the walk above did not foresee
         raise ConfigError(f"{message.DESCRIPTOR.name}: {err}") from err
     return message

@@ -186,6 +186,8 @@ def train_lerobot(config: joshua_pb2.SystemConfig, tracker) -> TrainResult:
     from lerobot.policies import make_policy
     from lerobot.utils.random_utils import set_seed
     from lerobot.utils.utils import cycle
+
+    from joshua.data.preload import preload
     from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 
     run_dir = Path(tc.output_dir or config.run.output_dir or "outputs/train_lerobot").resolve()
@@ -201,13 +203,13 @@ def train_lerobot(config: joshua_pb2.SystemConfig, tracker) -> TrainResult:
 
     # 2. LeRobot's pieces: datasets (delta timestamps from the policy), policy, processors, optimizer
     set_seed(int(tc.seed))
-    train_set = make_dataset(train_config)
+    train_set = preload(make_dataset(train_config))
     val_set = None
     if source.val_episodes:
         no_augmentation = replace(train_config.dataset.image_transforms, enable=False)
         val_config = replace(train_config, dataset=replace(train_config.dataset, episodes=source.val_episodes,
                                                            image_transforms=no_augmentation))
-        val_set = make_dataset(val_config)
+        val_set = preload(make_dataset(val_config))
     policy = make_policy(policy_config, ds_meta=train_set.meta, rename_map=train_config.rename_map or None)
     preprocessor, postprocessor = make_processors(policy, train_config, train_set.meta, pretrained,
                                                   resuming=resume_from is not None)
@@ -272,6 +274,7 @@ def train_lerobot(config: joshua_pb2.SystemConfig, tracker) -> TrainResult:
     on_cuda = device.startswith("cuda")
     has_update = callable(getattr(policy, "update", None))
     history: list[dict[str, float]] = []
+    max_seconds = float(tc.max_seconds)
     last_checkpoint: Path | None = None
     start_step = step
     loss_sum = torch.zeros((), device=device)
@@ -304,6 +307,11 @@ def train_lerobot(config: joshua_pb2.SystemConfig, tracker) -> TrainResult:
             window_steps += 1
             step += 1
             last = step == settings.steps
+            if (max_seconds and not last and step % settings.log_interval == 0
+                    and time.perf_counter() - t_start > max_seconds):
+                last = True   # a wall-clock budget (a preemptible slot): stop here with a checkpoint
+                log.warning("ai.training.max_seconds %.0f reached at step %d; stopping (resume=%s continues)",
+                            max_seconds, step, run_dir)
 
             if step % settings.log_interval == 0 or last:
                 mean_loss = float(loss_sum) / window_steps  # the one host sync of the window
@@ -345,13 +353,15 @@ def train_lerobot(config: joshua_pb2.SystemConfig, tracker) -> TrainResult:
                          scores["val/action_mse"])
                 t_window = time.perf_counter()  # validation time is not training time
 
-            if should_save_checkpoint(step, settings.save_interval, settings.steps):
+            if last or should_save_checkpoint(step, settings.save_interval, settings.steps):
                 last_checkpoint = get_step_checkpoint_dir(run_dir, settings.steps, step)
                 save_checkpoint(last_checkpoint, step, train_config, policy, optimizer, scheduler,
                                 preprocessor, postprocessor, num_processes=1, batch_size=settings.batch_size)
                 update_last_checkpoint(last_checkpoint)
                 log.info("checkpoint %s", last_checkpoint)
                 t_window = time.perf_counter()
+            if last:
+                break
 
     elapsed = time.perf_counter() - t_start
     samples_per_s = (step - start_step) * settings.batch_size / max(elapsed, 1e-9)

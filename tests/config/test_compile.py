@@ -128,3 +128,16 @@ def test_finalize_is_idempotent():
     again = joshua_pb2.SystemConfig()
     again.CopyFrom(config)
     assert finalize(again) == config
+
+
+def test_null_leaves_a_field_unset_but_is_a_value_inside_a_free_form_struct():
+    """`steps: null` means "leave unset"; inside policy.overrides (a Struct of LeRobot config fields)
+    null is LeRobot's None, e.g. ACT's pretrained_backbone_weights (no ImageNet download)."""
+    message = compile_config({"ai": {"training": {"lerobot": {"steps": None, "policy": {
+        "type": "act", "overrides": {"pretrained_backbone_weights": None, "chunk_size": 10}}}}}})
+    assert not message.ai.training.lerobot.HasField("steps")
+    assert message.ai.training.lerobot.policy.overrides["chunk_size"] == 10
+    config = compose_system_config("train", ["backend=lerobot", "policy=act", "dataset.root=somewhere"])
+    settings = config.ai.training.lerobot
+    assert "pretrained_backbone_weights" in settings.policy.overrides.fields
+    assert settings.policy.overrides.fields["pretrained_backbone_weights"].WhichOneof("kind") == "null_value"

@@ -282,8 +282,8 @@ def test_act_trains_from_scratch_on_the_same_dataset(dataset, tmp_path):
             "device": "cpu", "learning_rate": 1e-3}.items()),
         *(f"+policy.overrides.{k}={v}" for k, v in {
             "chunk_size": 10, "n_action_steps": 10, "dim_model": 32, "n_heads": 2, "dim_feedforward": 64,
-            "n_encoder_layers": 1, "n_decoder_layers": 1, "latent_dim": 8, "pretrained_backbone_weights": '"null"',
-        }.items()),
+            "n_encoder_layers": 1, "n_decoder_layers": 1, "latent_dim": 8,
+        }.items()),   # conf/policy/act.yaml trains the ResNet from scratch: no ImageNet download offline
     ]
     result = run_quick(overrides)
     losses = [h["loss"] for h in result.history]
@@ -304,6 +304,24 @@ def test_act_trains_from_scratch_on_the_same_dataset(dataset, tmp_path):
         assert stats.cycles == 3 and stats.model_errors == 0 and stats.actions_published == 3 * 10
 
 
+def test_max_seconds_stops_at_a_log_point_with_a_checkpoint_that_resumes(dataset, tmp_path):
+    """ai.training.max_seconds (a preemptible GPU slot): the run stops at the first log point past the
+    budget, saves a checkpoint there, and resume= continues it to `steps`."""
+    run = tmp_path / "act"
+    settings = {"steps": 8, "batch_size": 4, "num_workers": 0, "log_interval": 2, "save_interval": 8, "device": "cpu"}
+    overrides = [
+        "backend=lerobot", "policy=act", f"dataset.root={dataset}", f"ai.training.output_dir={run}",
+        *(f"ai.training.lerobot.{k}={v}" for k, v in settings.items()),
+        *(f"+policy.overrides.{k}={v}" for k, v in {
+            "chunk_size": 4, "n_action_steps": 4, "dim_model": 16, "n_heads": 2, "dim_feedforward": 32,
+            "n_encoder_layers": 1, "n_decoder_layers": 1, "latent_dim": 4}.items()),
+    ]
+    stopped = run_quick([*overrides, "++ai.training.max_seconds=0.001"])
+    assert stopped.env_steps == 2 and Path(stopped.checkpoint).parent.name == "000002"
+    resumed = run_quick([*overrides, f"resume={run}"])
+    assert resumed.env_steps == 8 and [h["step"] for h in resumed.history if "loss" in h][0] == 4
+
+
 @pytest.mark.slow
 def test_diffusion_trains_from_scratch_on_the_same_dataset(dataset, tmp_path):
     """policy=diffusion (LeRobot's Diffusion Policy, shrunk; a 2-frame observation history through
@@ -316,7 +334,7 @@ def test_diffusion_trains_from_scratch_on_the_same_dataset(dataset, tmp_path):
         *(f"+policy.overrides.{k}={v}" for k, v in {
             "horizon": 8, "n_action_steps": 4, "n_obs_steps": 2, "down_dims": "[16,32]", "crop_shape": "[28,28]",
             "diffusion_step_embed_dim": 16, "num_train_timesteps": 20, "num_inference_steps": 4,
-            "spatial_softmax_num_keypoints": 8, "pretrained_backbone_weights": '"null"', "use_group_norm": "true",
+            "spatial_softmax_num_keypoints": 8, "use_group_norm": "true",
         }.items()),
     ]
     result = run_quick(overrides)

@@ -57,6 +57,8 @@ def find_pretrained(path: str) -> Path:
 
 
 def _cli_value(value: Any) -> str:
+    if value is None:
+        return "null"   # draccus' None (str(None) would be the string "None")
     if isinstance(value, bool):
         return str(value).lower()
     if isinstance(value, float) and value.is_integer():
@@ -89,13 +91,14 @@ def make_config(settings: joshua_pb2.LeRobotTrainingConfig, device: str, pretrai
     args = override_args(overrides)
     try:
         if pretrained is not None:
-            config = PreTrainedConfig.from_pretrained(pretrained, cli_overrides=args)
-            config.pretrained_path = pretrained
-            if policy.type and config.type != policy.type:
+            saved_type = json.loads((Path(pretrained) / "config.json").read_text()).get("type")
+            if policy.type and saved_type != policy.type:   # before the overrides, which are that type's fields
                 raise ConfigError(
                     f"ai.training.lerobot.policy.type is {policy.type!r} but the checkpoint {pretrained} is a "
-                    f"{config.type!r} policy; set policy={config.type} or leave policy.type empty"
+                    f"{saved_type!r} policy; set policy={saved_type} or leave policy.type empty"
                 )
+            config = PreTrainedConfig.from_pretrained(pretrained, cli_overrides=args)
+            config.pretrained_path = pretrained
         else:
             if not policy.type:
                 raise ConfigError(
@@ -113,6 +116,9 @@ def make_config(settings: joshua_pb2.LeRobotTrainingConfig, device: str, pretrai
     except draccus.utils.ParsingError as err:
         cause = err.__cause__ or err
         raise ConfigError(f"ai.training.lerobot.policy.overrides {overrides}: {cause}") from err
+    except SystemExit as err:   # draccus' argparse exits on a field the config class does not have
+        raise ConfigError(f"ai.training.lerobot.policy.overrides {overrides}: not all are fields of LeRobot's "
+                          f"{policy.type or 'checkpoint'} policy config (its usage is printed above)") from err
     config.device = device
     config.push_to_hub = False
     if settings.amp:
