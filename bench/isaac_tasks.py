@@ -12,7 +12,7 @@ Writes into --out, after every part (a run cut short still reports what it finis
 Each training run is a normal tracked run (MLflow under --out unless --tracking none) with the
 final rollout video logged as an artifact (`viewer=video`; --no-video to skip rendering).
 Curves' wall time is measured from the first update's end, so it excludes compilation; the
-per-run budget (--budget-s, default 70 s) includes it. Timed on an H100 (2026-12-12, --no-video):
+per-run budget (--budget-s, default 70 s) includes it. On an H100 with --no-video,
 a run takes its budget plus 25–36 s (the evaluation episodes and their compile; the training
 compile is inside the budget), the throughput part ~50 s. Split the runs over calls of < 5 min:
 a call the lender takes back returns nothing (docs/gpu_runbook.md).

@@ -63,7 +63,7 @@ SHARED = {
 
 
 # Our ant setting (conf/experiment/ant_brax_klguard.yaml): Brax's scheme and hyperparameters, and a KL
-# guard on the rate; at 50M over 9 runs it returns as Brax does (docs/bench_ppo.md, session 14).
+# guard on the rate, so that the comparison is of implementations, not of PPO schemes.
 OURS_ANT = "experiment=ant_brax_klguard"
 
 

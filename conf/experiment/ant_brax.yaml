@@ -5,9 +5,8 @@
 # segments with advantages recomputed in every minibatch, Brax's policy advantage (vtrace), the
 # tanh-normal policy, lecun_uniform weights and Adam ε 1e-8. tests/train/test_ppo_brax_loss.py
 # shows this loss and gradient equal Brax's own. 2048 envs × 80 steps per update = Brax's batch
-# 1024 × 32 minibatches × unroll 5. On an H100, at 50M steps, 8 seeds: median 4,929, mean 4,171
-# (one collapsed late to 345); Brax 5,118 over 6 runs (docs/bench_ppo.md, sessions 12–14). With a KL
-# guard on the rate no seed collapsed: experiment=ant_brax_klguard.
+# 1024 × 32 minibatches × unroll 5. At a constant rate a late KL spike can collapse a run, so train
+# with experiment=ant_brax_klguard, which adds a guard on the rate (figures: docs/bench_ppo.md).
 defaults:
   - override /task: ant
 

@@ -10,8 +10,8 @@ control_dt: 0.05
 physics_substeps: 5
 episode_length: 1000
 auto_reset: cached
-# fused_solve: MJX's small SPD solves as one kernel each, on GPU only (same physics; +19 % raw
-# stepping, +16 % training on an H100, docs/bench_ppo.md session 12)
+# fused_solve: MJX's small SPD solves as one kernel each, on GPU only (same physics in fewer kernel
+# launches: ~19 % faster stepping, docs/bench_ppo.md)
 solver: {solver: newton, iterations: 1, ls_iterations: 4, eulerdamp: false, fused_solve: auto}
 observations:
   - {name: body_pose}            # torso z + quaternion

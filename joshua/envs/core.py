@@ -68,7 +68,7 @@ def physics_diverged(data: mjx.Data) -> jax.Array:
 def gpu_option(solver: dict[str, Any], name: str, default: Any) -> bool:
     """Takes (pops) one of our GPU-only options out of `task.solver` (they are not MuJoCo options):
     true, false or "auto" (on GPU only). `unroll_substeps` unrolls the physics substep loop in the
-    compiled step: measured on the ant, +7 % env-steps/s on an H100 (docs/bench_ppo.md) but −30 % on
+    compiled step: measured on the ant, +7 % env-steps/s on an H100 but −30 % on
     2 CPU cores, where it also compiles ~1.7× longer. `fused_solve` does MJX's small SPD solves in one kernel each, and
     `unroll_linesearch` unrolls the Newton line search (joshua/envs/fast_mjx.py); on a CPU the fused
     kernel would run in Pallas's interpreter. `fused_solve` stepped the ant 19 % faster on an H100 and

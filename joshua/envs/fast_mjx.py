@@ -7,7 +7,7 @@ MJX solves two symmetric positive-definite systems per physics step, both with j
 and H·δ = g for each Newton step (`solver._update_gradient`, H = M + JᵀDJ). On a GPU each is a
 cuSOLVER batched Cholesky and two cuBLAS batched triangular solves: three launches over tiny
 (nv × nv) matrices. The ant (nv = 14, Newton with one iteration, 5 substeps) makes 45 of them per
-control step; a session 9 profile put them at ~19 ms of a 174 ms rollout (docs/bench_ppo.md).
+control step; a profile put them at ~19 ms of a 174 ms rollout (docs/bench_ppo.md).
 
 Here each solve is one Pallas kernel: Gauss–Jordan elimination on [A | b], without pivoting, which
 is stable for SPD matrices (every pivot is a Schur complement of an SPD matrix, so positive). The

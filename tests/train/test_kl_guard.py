@@ -1,5 +1,5 @@
 """`experiment=ant_brax_klguard`: Brax's scheme (experiment=ant_brax) with rsl_rl's KL-adaptive rate
-capped at Brax's constant 3e-4, the bench's ant setting (docs/bench_ppo.md, session 14)."""
+capped at Brax's constant 3e-4, the bench's ant setting (docs/bench_ppo.md)."""
 
 from __future__ import annotations
 

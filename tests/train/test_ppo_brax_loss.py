@@ -124,7 +124,7 @@ def test_segment_loss_is_braxs_ppo_loss(form):
 
 
 def test_the_brax_replica_is_a_set_of_overrides_and_an_experiment():
-    """The bench's Brax-replica variant (docs/gpu_runbook.md, 3c) composes to the settings above, and
+    """The Brax-replica overrides (Brax's scheme as options of ours) compose to the settings above, and
     `experiment=ant_brax` is that replica with the bench's shared (Brax's published) hyperparameters."""
     from joshua.config.compose import compose_system_config
     from joshua.train.trainer import ppo_settings
