@@ -65,7 +65,7 @@ def _run_training(config: SystemConfig) -> object:
 
 
 def _run_recording(config: SystemConfig) -> object:
-    from joshua.data.recorder import run_recording
+    from joshua.recording import run_recording
 
     return run_recording(config)
 

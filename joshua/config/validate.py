@@ -9,6 +9,7 @@ from __future__ import annotations
 import math
 import re
 
+from joshua.config.data_store import apply_data_store_defaults, validate_data_store
 from joshua.config.errors import ConfigError
 from joshua.config.training import apply_training_defaults, validate_training
 from joshua.proto import joshua_pb2
@@ -78,8 +79,6 @@ def apply_defaults(config: SystemConfig) -> SystemConfig:
         if model.action_dim == 0 and len(robot.joints):
             model.action_dim = len(robot.joints)
     if config.operation_mode == joshua_pb2.DATA_COLLECTION:
-        from joshua.data.settings import apply_data_store_defaults
-
         apply_data_store_defaults(config)
     apply_training_defaults(config)
     return config
@@ -291,8 +290,6 @@ def validate(config: SystemConfig) -> SystemConfig:
     if config.operation_mode == joshua_pb2.EVALUATION:
         _validate_evaluation(config)
     if config.operation_mode == joshua_pb2.DATA_COLLECTION:
-        from joshua.data.settings import validate_data_store
-
         validate_data_store(config)
     validate_training(config)
     if config.operation_mode == joshua_pb2.TRAINING and config.ai.training.HasField("distributed"):

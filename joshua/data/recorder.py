@@ -1,6 +1,5 @@
-"""The DATA_COLLECTION runner: a recording session (episode control, writer thread, uploads) and
-`run_recording(config)`, which wires it to the ROS 2 recorder node and, if asked, the simulated
-robot and a teleoperator.
+"""A recording session: episode control, writer thread, uploads. The ROS 2 recorder node
+(`joshua.ros.recorder_node`) drives it; `joshua.recording.run_recording` wires the two together.
 
 Threads: the ROS node's frame clock calls `RecordingSession.submit_frame` at the dataset fps; the
 session's writer thread takes frames and commands from one ordered queue and does all disk work,
@@ -21,7 +20,6 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from joshua.config import ConfigError
 from joshua.config.secrets import redact_value, secret_name
 from joshua.data.episodes import DatasetSchema, EpisodeInfo, EpisodeMeta, EpisodeWriter, Frame, StorageError
 from joshua.data.storage import IdentityConflict, RemoteStore, Uploader, check_writable, storage_options
@@ -515,27 +513,6 @@ class ProgressLine:
             self._live.__exit__(None, None, None)
 
 
-def run_recording(config: joshua_pb2.SystemConfig) -> SessionStats:
-    """DATA_COLLECTION entry: open the dataset, start the recorder node (+ sim, + teleop), run until stopped."""
-    from joshua.data.settings import validate_data_store
-
-    validate_data_store(config)
-    try:
-        session = build_session(config)
-        session.open(start=False)  # the node starts episode one once every input has arrived
-    except StorageError as err:
-        raise ConfigError(str(err)) from err
-    from joshua.ros.recorder_node import run_node
-
-    stats = run_node(config, session)
-    _print_summary(config, stats)
-    if session.fatal is not None:
-        raise SystemExit(f"recording stopped: {session.fatal}")
-    if stats.unuploaded:
-        raise SystemExit(unuploaded_message(config, session))
-    return stats
-
-
 def unuploaded_message(config: joshua_pb2.SystemConfig, session: RecordingSession) -> str:
     """What a run that leaves episodes off the remote says as it exits non-zero: how many, why, how to resume."""
     store = config.ai.data_store
@@ -551,23 +528,3 @@ def unuploaded_message(config: joshua_pb2.SystemConfig, session: RecordingSessio
         f"To resume: start the same record command again (it uploads them before recording anything), "
         f"or run `python -m joshua.data upload {root} {url}{' ' + options if options else ''}`"
     )
-
-
-def _print_summary(config: joshua_pb2.SystemConfig, stats: SessionStats) -> None:
-    import json
-
-    from rich.console import Console
-    from rich.table import Table
-
-    table = Table(title=f"recording summary: {dataset_root(config)}")
-    table.add_column("metric")
-    table.add_column("value", justify="right")
-    for key, value in stats.summary().items():
-        table.add_row(key, str(value))
-    for reason, count in stats.drop_reasons.items():
-        table.add_row(f"dropped: {reason}", str(count))
-    Console(stderr=True).print(table)
-    if config.run.output_dir:
-        path = Path(config.run.output_dir) / "summary.json"
-        path.parent.mkdir(parents=True, exist_ok=True)
-        path.write_text(json.dumps(stats.summary(), indent=2) + "\n")

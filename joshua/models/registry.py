@@ -10,19 +10,12 @@ from __future__ import annotations
 from collections.abc import Callable
 from typing import Any
 
+from joshua.config.enums import model_type_name
 from joshua.config.errors import ConfigError
 from joshua.models.base import ModelBase, ModelConfig, model_config_from
 from joshua.proto import joshua_pb2
 
 ModelType = joshua_pb2.ModelType
-
-
-def model_type_name(model_type: int) -> str:
-    """Enum name, or the number for plugin types outside the proto's enum."""
-    try:
-        return ModelType.Name(model_type)
-    except ValueError:
-        return str(int(model_type))
 
 
 class ModelRegistry:

@@ -16,7 +16,7 @@ Threads (nothing here ever blocks a subscription):
   a cycle runs wait in the depth-1 queue: the next cycle uses the newest inputs). Each cycle
   snapshots the cache, checks that every required input is fresh (`max_input_age_ms`), builds an
   `Observation`, calls `model.forward` and validates its output in one guarded region
-  (`joshua.inference.run_cycle`), checks freshness again, and publishes what the motion guard
+  (`joshua.ros.cycle.run_cycle`), checks freshness again, and publishes what the motion guard
   (`joshua.ros.guard`: position clip, per-joint step limit) makes of it.
 
 Chunked models (`{"action_chunk": (T, D)}`):
@@ -59,7 +59,6 @@ from typing import Any
 import numpy as np
 
 from joshua.config.validate import DEFAULT_MAX_INPUT_AGE_MS, DEFAULT_MODEL_DEADLINE_MS
-from joshua.inference import CycleStats, run_cycle
 from joshua.models.base import ModelBase
 from joshua.models.observation import Observation
 from joshua.models.registry import build_model, model_type_name
@@ -67,6 +66,7 @@ from joshua.proto import joshua_pb2
 from joshua.ros import io as rosio
 from joshua.ros import qos as rosqos
 from joshua.ros import transport
+from joshua.ros.cycle import CycleStats, run_cycle
 from joshua.ros.executors import make_executor, spin_until
 from joshua.ros.guard import MotionLimiter, RateCap
 from joshua.ros.sim_process import SimProcess

@@ -25,7 +25,7 @@ from collections.abc import Callable
 
 import numpy as np
 
-from joshua.data.settings import TELEOPS
+from joshua.config.data_store import TELEOPS
 from joshua.proto import joshua_pb2
 from joshua.ros import transport
 

@@ -9,44 +9,11 @@ present, else a NullTracker.
 from __future__ import annotations
 
 import logging
-import os
-from collections.abc import Mapping
-from typing import Any, Protocol, runtime_checkable
+from typing import Any
+
+from joshua.tracking.base import NullTracker, Tracker
 
 log = logging.getLogger(__name__)
-
-
-@runtime_checkable
-class Tracker(Protocol):
-    def log_metrics(self, metrics: Mapping[str, float], step: int) -> None: ...
-    def log_params(self, params: Mapping[str, Any]) -> None: ...
-    def log_artifact(self, path: str | os.PathLike, artifact_path: str | None = None) -> None: ...
-    def set_tags(self, tags: Mapping[str, Any]) -> None: ...
-
-
-class NullTracker:
-    """Accepts every call and records nothing."""
-
-    def log_metrics(self, metrics: Mapping[str, float], step: int) -> None:
-        pass
-
-    def log_params(self, params: Mapping[str, Any]) -> None:
-        pass
-
-    def log_artifact(self, path: str | os.PathLike, artifact_path: str | None = None) -> None:
-        pass
-
-    def set_tags(self, tags: Mapping[str, Any]) -> None:
-        pass
-
-    def finish(self, status: str = "FINISHED", error: str | None = None) -> None:
-        pass
-
-    def __enter__(self) -> NullTracker:
-        return self
-
-    def __exit__(self, exc_type: Any, exc: Any, tb: Any) -> bool:
-        return False
 
 
 def make_tracker(config: Any) -> Any:

@@ -14,9 +14,10 @@ from pathlib import Path
 from google.protobuf import json_format
 
 from joshua.config import SYSTEM_CONFIG_FILENAME, ConfigError
+from joshua.config.enums import model_type_name
 from joshua.config.secrets import redact_config
-from joshua.models.registry import model_type_name
 from joshua.proto import joshua_pb2
+from joshua.tracking.base import NullTracker
 from joshua.tracking.mlflow_tracker import PARENT_RUN_ENV, PARENT_RUN_FILE, RUN_ID_FILE, MlflowTracker
 
 log = logging.getLogger(__name__)
@@ -117,8 +118,6 @@ def run_tags(config: joshua_pb2.SystemConfig) -> dict[str, str]:
 
 def open_tracker(config: joshua_pb2.SystemConfig):
     """Tracker for this run (use with `with`); its exit marks the run FINISHED / FAILED / KILLED."""
-    from joshua.tracking import NullTracker
-
     backend = config.ai.tracking.backend or "none"
     if backend == "none":
         return NullTracker()

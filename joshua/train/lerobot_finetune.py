@@ -30,7 +30,7 @@ from joshua.proto import joshua_pb2
 from joshua.train.finetune import dataset as ds
 from joshua.train.finetune import policy as pol
 from joshua.train.finetune.validation import evaluate, to_float_images
-from joshua.train.trainer import TrainResult
+from joshua.train.result import TrainResult
 
 log = logging.getLogger(__name__)
 

@@ -16,7 +16,7 @@ from __future__ import annotations
 import logging
 import math
 import time
-from dataclasses import dataclass, field, fields
+from dataclasses import fields
 from pathlib import Path
 from typing import Any
 
@@ -28,23 +28,9 @@ from joshua.config.errors import ConfigError
 from joshua.config.secrets import redact_config
 from joshua.config.training import BACKENDS, TRAINING_DEFAULTS, VIEWERS, ppo_values_from_message
 from joshua.proto import joshua_pb2
+from joshua.train.result import TrainResult
 
 log = logging.getLogger(__name__)
-
-
-@dataclass
-class TrainResult:
-    """What a run produced; `objective` is what sweepers maximise (final mean episode return, or
-    the deterministic evaluation's return where one ran)."""
-
-    objective: float
-    env_steps: int
-    run_dir: str
-    checkpoint: str | None
-    history: list[dict[str, float]] = field(default_factory=list)
-    videos: list[str] = field(default_factory=list)
-    sps: float = 0.0
-    best_checkpoint: str | None = None   # checkpoints/best (the highest eval return), with evaluation on
 
 
 def run_training(config: joshua_pb2.SystemConfig) -> TrainResult:

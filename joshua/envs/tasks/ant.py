@@ -9,7 +9,7 @@ from typing import Any
 import mujoco
 
 from joshua.envs.context import TaskContext, floating_torque_context
-from joshua.envs.tasks import TaskSpec, register_task
+from joshua.envs.tasks.registry import TaskSpec, register_task
 
 ANT_MJCF = "brax:envs/assets/ant.xml"
 # brax/envs/ant.py, backend="mjx": Newton, 1 iteration, 4 line-search iterations, no Euler damping.

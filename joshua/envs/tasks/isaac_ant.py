@@ -18,9 +18,9 @@ from typing import Any
 import mujoco
 
 from joshua.envs.context import TaskContext
-from joshua.envs.tasks import TaskSpec, register_task
 from joshua.envs.tasks.ant import ANT_MJCF, BRAX_MJX_SOLVER
 from joshua.envs.tasks.locomotion import build_locomotion_context
+from joshua.envs.tasks.registry import TaskSpec, register_task
 
 # IsaacGymEnvs assets/mjcf/nv_ant.xml
 HIP_RANGE_DEG = (-40.0, 40.0)

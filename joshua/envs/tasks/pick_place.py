@@ -15,8 +15,8 @@ import math
 import jax
 import jax.numpy as jnp
 
-from joshua.envs.tasks import TaskSpec, register_task
 from joshua.envs.tasks.arm import ARM_MJCF, build_arm_context
+from joshua.envs.tasks.registry import TaskSpec, register_task
 
 SUCCESS_THRESHOLD = 0.03   # m, box centre to goal
 HOLD_S = 0.5               # the box stays there this long at the end

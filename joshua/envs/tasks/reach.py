@@ -5,8 +5,8 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
-from joshua.envs.tasks import TaskSpec, register_task
 from joshua.envs.tasks.arm import ARM_MJCF, build_arm_context
+from joshua.envs.tasks.registry import TaskSpec, register_task
 
 
 def _success(ctx, data, info) -> jax.Array:

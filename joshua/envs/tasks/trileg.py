@@ -18,9 +18,9 @@ from typing import Any
 import mujoco
 
 from joshua.envs.context import TaskContext
-from joshua.envs.tasks import TaskSpec, register_task
 from joshua.envs.tasks.isaac_ant import ISAAC_SOLVER
 from joshua.envs.tasks.locomotion import build_locomotion_context
+from joshua.envs.tasks.registry import TaskSpec, register_task
 
 TRILEG_MJCF = "joshua/envs/assets/trileg.xml"
 KNEE_START = math.radians(45.0)

@@ -21,7 +21,7 @@ from mujoco import mjx
 
 from joshua.config.errors import ConfigError
 from joshua.envs.context import StepView, TaskContext
-from joshua.envs.terms import register
+from joshua.envs.terms.registry import register
 
 
 # -- frame helpers (not terms) ----------------------------------------------------------------

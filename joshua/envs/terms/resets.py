@@ -10,7 +10,7 @@ import jax
 import jax.numpy as jnp
 
 from joshua.envs.context import TaskContext
-from joshua.envs.terms import register
+from joshua.envs.terms.registry import register
 
 Start = dict[str, Any]
 

@@ -6,7 +6,7 @@ import jax
 import jax.numpy as jnp
 
 from joshua.envs.context import StepView, TaskContext
-from joshua.envs.terms import register
+from joshua.envs.terms.registry import register
 
 
 def _distance(ctx: TaskContext, step: StepView, a: str, b: str) -> jax.Array:

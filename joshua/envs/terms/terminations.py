@@ -10,7 +10,7 @@ import jax.numpy as jnp
 from mujoco import mjx
 
 from joshua.envs.context import StepView, TaskContext
-from joshua.envs.terms import register
+from joshua.envs.terms.registry import register
 
 
 @register("terminations", truncation=True)

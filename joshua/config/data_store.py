@@ -1,6 +1,7 @@
 """Defaults and checks for `ai.data_store` in DATA_COLLECTION runs (called from `joshua.config.finalize`).
 
-Kept beside the writers it describes; every error names the field and what is allowed.
+Config checks live in `joshua.config` (beside training's), below the writers and the recorder that
+read these settings; every error names the field and what is allowed.
 """
 
 from __future__ import annotations
@@ -20,7 +21,7 @@ DEFAULT_FRAME_GAP_POLICY = "mark"
 DEFAULT_ON_INTERRUPT = "discard"
 FRAME_GAP_POLICIES = ("mark", "discard")
 ON_INTERRUPT = ("discard", "save")
-TELEOPS = ("", "scripted", "keyboard", "ee_keyboard", "expert")  # joshua/ros/teleop.py builds each
+TELEOPS = ("", "scripted", "keyboard", "ee_keyboard", "gamepad", "expert")  # joshua/ros/teleop.py builds each
 VIDEO_CODECS = ("", "libsvtav1", "h264", "hevc", "libaom-av1", "auto")
 CLOUD_URL = re.compile(r"^[a-z][a-z0-9+.-]*://.+")
 
