@@ -13,7 +13,7 @@ operation_mode: DATA_COLLECTION
 ai:
   data_store:
     # the recording session (storage and format come from the data_store group)
-    teleop: scripted        # scripted | keyboard | '' (an external teleoperator publishes commands)
+    teleop: scripted        # scripted | keyboard | ee_keyboard | gamepad | expert | '' (an external teleoperator publishes)
     auto_start: true        # false: wait for "start" (topic, service or SPACE)
     episode_time_s: 10      # save each episode after this long; 0 = only on "save"
     reset_time_s: 1         # pause between automatic episodes

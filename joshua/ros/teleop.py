@@ -246,6 +246,17 @@ class EndEffectorTeleop(_Teleop):
             self.yaw, self.last_error = yaw, float(np.linalg.norm(self.ee - goal))
             return self.last_error
 
+    def set_gripper(self, closed: bool) -> None:
+        if self.grip >= 0:
+            with self._lock:
+                self.q[self.grip] = self.lower[self.grip] if closed else self.upper[self.grip]
+
+    def go_home(self) -> None:
+        with self._lock:
+            self.q = self.home.copy()
+            self.ee, rot = self.ik.site_pose(self.q[: len(self.arm)])
+            self.yaw = float(np.arctan2(-rot[0, 1], rot[1, 1]))
+
     def handle_key(self, key: str) -> bool:
         if key in self.KEYS:
             axis, sign = self.KEYS[key]
@@ -255,17 +266,50 @@ class EndEffectorTeleop(_Teleop):
         elif key in "qe":
             self.move(np.zeros(3), self.yaw_step if key == "q" else -self.yaw_step)
         elif key in "gh" and self.grip >= 0:
-            with self._lock:
-                self.q[self.grip] = self.lower[self.grip] if key == "g" else self.upper[self.grip]
+            self.set_gripper(closed=key == "g")
         elif key == "0":
-            with self._lock:
-                self.q = self.home.copy()
-                self.ee, _ = self.ik.site_pose(self.q[: len(self.arm)])
+            self.go_home()
         else:
             return False
         log.info("gripper at x %.3f y %.3f z %.3f yaw %+.0f°, %s", *self.ee, np.degrees(self.yaw),
                  "closed" if self.grip >= 0 and self.q[self.grip] <= self.lower[self.grip] else "open")
         return True
+
+
+class GamepadTeleop(EndEffectorTeleop):
+    """The end-effector teleop driven by a gamepad (joshua/control/gamepad.py, read through SDL):
+    stick deflection is gripper speed, A/B close/open, Start homes. Same IK and limits as the keys."""
+
+    HELP = ("gamepad teleop ({name}): left stick x/y  right stick up/down and yaw  A close  B open  Start home  "
+            "(full stick {speed:.0f} mm/s)")
+
+    def __init__(self, config: joshua_pb2.SystemConfig, rate_hz: float = DEFAULT_RATE_HZ, pad=None,
+                 max_speed: float = 0.15):
+        from joshua.control.gamepad import Gamepad
+
+        self.pad = pad if pad is not None else Gamepad()   # before the node: no pad, no node
+        self.max_speed, self.dt = max_speed, 1.0 / rate_hz
+        super().__init__(config, rate_hz)
+
+    def help(self) -> str:
+        return self.HELP.format(name=self.pad.name, speed=self.max_speed * 1e3)
+
+    def poll(self) -> None:
+        """Apply one tick of the pad's state."""
+        from joshua.control.gamepad import pad_command
+
+        axes, buttons = self.pad.read()
+        command = pad_command(axes, buttons, self.dt, self.max_speed)
+        if command.home:
+            self.go_home()
+        elif np.any(command.delta_xyz) or command.delta_yaw:
+            self.move(command.delta_xyz, command.delta_yaw)
+        if command.gripper:
+            self.set_gripper(closed=command.gripper == "close")
+
+    def _tick(self) -> None:
+        self.poll()
+        super()._tick()
 
 
 def make_teleop(config: joshua_pb2.SystemConfig) -> _Teleop | None:
@@ -281,6 +325,15 @@ def make_teleop(config: joshua_pb2.SystemConfig) -> _Teleop | None:
         return teleop
     if kind == "ee_keyboard":
         teleop = EndEffectorTeleop(config, rate)
+        log.info(teleop.help())
+        return teleop
+    if kind == "gamepad":
+        from joshua.config.errors import ConfigError
+
+        try:
+            teleop = GamepadTeleop(config, rate)
+        except RuntimeError as err:   # no pad, or no pygame: what to change, in one line
+            raise ConfigError(f"ai.data_store.teleop: {err}") from err
         log.info(teleop.help())
         return teleop
     if kind == "expert":
