@@ -1,14 +1,14 @@
 """Where PPO's time goes between the raw-stepping ceiling and training, per update (ant, 2048 envs,
 the shared hyperparameters of bench/ppo_throughput.py): stepping alone, acting (PPO's rollout), and
-the whole jitted update, for network/parameter layouts and for XLA flag sets (each flag set in a
-process of its own, since XLA reads its flags once). Brax's wrapped ant env is stepped under each
+the whole jitted update, for XLA flag sets (each flag set in a process of its own, since XLA reads
+its flags once). Brax's wrapped ant env is stepped under each
 flag set too, so a flag that speeds up the physics shows on both sides.
 
     python bench/ppo_overhead.py --out outputs/bench_overhead \
         --xla "default=;cmdbuf_while=--xla_gpu_enable_command_buffer=FUSION,CUBLAS,CUBLASLT,CUSTOM_CALL,CUDNN,CONDITIONAL,WHILE"
     python bench/ppo_overhead.py --smoke --out /tmp/overhead     # CPU: tiny, checks the code
     python bench/ppo_overhead.py --count-ops --envs 256 --out /tmp/ops   # instructions per Adam step, any device
-    python bench/ppo_overhead.py --layouts stacked_flat --profile 1 --no-brax --out /tmp/prof  # kernels by phase
+    python bench/ppo_overhead.py --profile 1 --no-brax --out /tmp/prof  # kernels by phase
 """
 
 from __future__ import annotations
@@ -21,22 +21,12 @@ import statistics
 import subprocess
 import sys
 import time
-from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-
-# layouts: PPOSettings fields per variant (the first is the reference)
-LAYOUTS = {
-    "separate": {"stacked_trunks": False, "flat_params": False},
-    "stacked": {"stacked_trunks": True, "flat_params": False},
-    "flat": {"stacked_trunks": False, "flat_params": True},
-    "stacked_flat": {"stacked_trunks": True, "flat_params": True},
-}
-
 
 def update_rate(update, train_state, env_state, env_steps: int, reps: int) -> tuple[float, Any, Any]:
     """Env steps/s of the trainer's jitted, donating update called as the trainer calls it, and the
@@ -203,33 +193,31 @@ def loop_body_sizes(hlo_text: str) -> list[tuple[int, int]]:
     return sorted(sizes)
 
 
-def count_ops(smoke: bool, layouts: list[str], envs: int) -> dict[str, Any]:
-    """Per layout, the instructions in the minibatch loop's body of the compiled update: a proxy for
-    kernels per Adam step that runs without a GPU (XLA:CPU fuses differently, so the direction
-    counts, not the number)."""
+def count_ops(smoke: bool, envs: int) -> dict[str, Any]:
+    """The instructions in the minibatch loop's body of the compiled update: a proxy for kernels per
+    Adam step that runs without a GPU (XLA:CPU fuses differently, so the direction counts, not the
+    number)."""
     import jax
 
     from joshua.train.ppo.update import init_train_state, make_mesh, make_update, reset_envs
 
-    env, base, envs, _ = bench_setup(smoke, envs)
+    env, cfg, envs, _ = bench_setup(smoke, envs)
     mesh = make_mesh()
     out: dict[str, Any] = {"device": f"{jax.devices()[0].platform}:{jax.devices()[0].device_kind}", "envs": envs}
-    for name in layouts:
-        cfg = replace(base, **LAYOUTS[name])
-        update = make_update(env, cfg, mesh)
-        text = update.lower(init_train_state(env, cfg, 0), reset_envs(env, jax.random.PRNGKey(0), envs, mesh)
-                            ).compile().as_text()
-        sizes = loop_body_sizes(text)
-        out[f"minibatch_body_ops/{name}"] = [n for trip, n in sizes if trip == cfg.num_minibatches]
-        out[f"loops/{name}"] = sizes
-        print(name, out[f"minibatch_body_ops/{name}"], flush=True)
+    update = make_update(env, cfg, mesh)
+    text = update.lower(init_train_state(env, cfg, 0), reset_envs(env, jax.random.PRNGKey(0), envs, mesh)
+                        ).compile().as_text()
+    sizes = loop_body_sizes(text)
+    out["minibatch_body_ops"] = [n for trip, n in sizes if trip == cfg.num_minibatches]
+    out["loops"] = sizes
+    print("minibatch body ops", out["minibatch_body_ops"], flush=True)
     return out
 
 
-def measure(smoke: bool, layouts: list[str], reps: int, profile: int = 0, out_dir: Path | None = None,
+def measure(smoke: bool, reps: int, profile: int = 0, out_dir: Path | None = None,
             brax: bool = True, save=lambda result: None) -> dict[str, Any]:
-    """ms per update of stepping, acting and the whole update, for each layout, in this process;
-    `profile` > 0 traces that many updates of each layout and splits their kernel time by phase.
+    """ms per update of stepping, acting and the whole update, in this process; `profile` > 0
+    traces that many updates and splits their kernel time by phase.
     `save(result)` after each part: a call cut short (each part compiles for up to a minute on a
     GPU) still returns the parts it finished."""
 
@@ -243,7 +231,7 @@ def measure(smoke: bool, layouts: list[str], reps: int, profile: int = 0, out_di
     from bench.ppo_throughput import acting_rate, stepping_rate
     from joshua.train.ppo.update import init_train_state, make_mesh, make_update, reset_envs
 
-    env, base, envs, steps = bench_setup(smoke)
+    env, cfg, envs, steps = bench_setup(smoke)
     per_update = envs * steps
     ms = lambda rate: 1e3 * per_update / rate  # noqa: E731
     state = jax.jit(jax.vmap(env.reset))(jax.random.split(jax.random.PRNGKey(0), envs))
@@ -253,17 +241,14 @@ def measure(smoke: bool, layouts: list[str], reps: int, profile: int = 0, out_di
     done("stepping_ms", ms(stepping_rate(jax.vmap(env.step), state, env.action_size, envs, steps, reps)))
     done("acting_ms", ms(acting_rate(env, envs, steps, reps)))
     mesh = make_mesh()
-    for name in layouts:
-        cfg = replace(base, **LAYOUTS[name])
-        update = make_update(env, cfg, mesh)
-        rate, ts, es = update_rate(update, init_train_state(env, cfg, 0),
-                                   reset_envs(env, jax.random.PRNGKey(0), envs, mesh), per_update, reps)
-        out[f"update_ms/{name}"] = ms(rate)
-        out[f"learning_ms/{name}"] = ms(rate) - out["acting_ms"]
-        done(f"learning_us_per_sgd_step/{name}", 1e3 * out[f"learning_ms/{name}"] / (
-            cfg.update_epochs * cfg.num_minibatches))
-        if profile:
-            done(f"profile/{name}", profile_update(update, ts, es, profile, out_dir or Path(".")))
+    update = make_update(env, cfg, mesh)
+    rate, ts, es = update_rate(update, init_train_state(env, cfg, 0),
+                               reset_envs(env, jax.random.PRNGKey(0), envs, mesh), per_update, reps)
+    out["update_ms"] = ms(rate)
+    out["learning_ms"] = ms(rate) - out["acting_ms"]
+    done("learning_us_per_sgd_step", 1e3 * out["learning_ms"] / (cfg.update_epochs * cfg.num_minibatches))
+    if profile:
+        done("profile", profile_update(update, ts, es, profile, out_dir or Path(".")))
     if not brax:
         return out
     try:
@@ -287,29 +272,27 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--out", default="outputs/bench_overhead")
     parser.add_argument("--smoke", action="store_true")
-    parser.add_argument("--layouts", default=",".join(LAYOUTS))
     parser.add_argument("--reps", type=int, default=5)
     parser.add_argument("--xla", default="", help="NAME=FLAGS;NAME=FLAGS: one process per flag set, FLAGS added "
                                                   "to XLA_FLAGS (empty: this process only)")
     parser.add_argument("--count-ops", action="store_true",
-                        help="no timing: instructions per minibatch step of the compiled update, per layout")
+                        help="no timing: instructions per minibatch step of the compiled update")
     parser.add_argument("--envs", type=int, default=0, help="envs for --count-ops (0 = 2048)")
     parser.add_argument("--profile", type=int, default=0,
-                        help="trace this many updates per layout: kernel time per phase of the update")
+                        help="trace this many updates: kernel time per phase of the update")
     parser.add_argument("--no-brax", action="store_true", help="do not step Brax's env (saves its compile)")
     parser.add_argument("--child", default="", help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    layouts = [name for name in args.layouts.split(",") if name]
     reps = 1 if args.smoke else args.reps
     if args.count_ops:
-        result = count_ops(args.smoke, layouts, args.envs)
+        result = count_ops(args.smoke, args.envs)
         (out / "ppo_ops.json").write_text(json.dumps(result, indent=1))
         return 0
     if args.child or not args.xla:
         path = out / f"overhead_{args.child or 'default'}.json"
-        measure(args.smoke, layouts, reps, args.profile, out / f"trace_{args.child or 'default'}", not args.no_brax,
+        measure(args.smoke, reps, args.profile, out / f"trace_{args.child or 'default'}", not args.no_brax,
                 save=lambda result: path.write_text(json.dumps(result, indent=1)))
         return 0
     results: dict[str, Any] = {"date_utc": time.strftime("%Y-%m-%d %H:%M:%S", time.gmtime())}
@@ -317,8 +300,8 @@ def main(argv: list[str] | None = None) -> int:
         name, _, flags = spec.partition("=")
         env = {**os.environ, "XLA_FLAGS": " ".join(filter(None, [os.environ.get("XLA_FLAGS", ""), flags]))}
         t = time.perf_counter()
-        proc = subprocess.run([sys.executable, __file__, "--out", str(out), "--layouts", args.layouts, "--reps",
-                               str(args.reps), "--profile", str(args.profile), "--child", name]
+        proc = subprocess.run([sys.executable, __file__, "--out", str(out), "--reps", str(args.reps),
+                               "--profile", str(args.profile), "--child", name]
                               + (["--smoke"] if args.smoke else []) + (["--no-brax"] if args.no_brax else []), env=env)
         path = out / f"overhead_{name}.json"
         results[name] = (json.loads(path.read_text()) if proc.returncode == 0 and path.exists()

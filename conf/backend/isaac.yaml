@@ -32,8 +32,6 @@ backend:
   hidden_sizes: [400, 200, 100] # actor and critic hidden_dims
   activation: elu
   shared_backbone: false
-  stacked_trunks: true          # actor and critic trunks as one stacked MLP (false: two modules)
-  flat_params: true             # the minibatch steps carry parameters and Adam moments as one flat vector (false: the tree)
   target_kl: 0.0                # no early stop (rsl_rl has none)
   init_log_std: 0.0             # init_noise_std 1.0
   adam_eps: 1.0e-8              # torch.optim.Adam's default

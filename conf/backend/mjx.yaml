@@ -35,10 +35,7 @@ backend:
   hidden_sizes: null
   activation: null
   shared_backbone: null         # true: one trunk with actor and critic heads
-  stacked_trunks: null          # actor and critic trunks as one stacked MLP (false: two modules)
-  flat_params: null             # the minibatch steps carry parameters and Adam moments as one flat vector (false: the tree)
   segment_length: null          # >0: Brax's per-minibatch GAE on segments of this many steps
-  recompute_advantages: null    # true: GAE again with the current value function before every epoch
   advantage_form: null          # or vtrace (Brax's policy advantage: r + γ·G^λ(next) − V)
   obs_clip: null                # ± clip of normalised observations; <= 0: none (Brax)
   policy_distribution: null     # or tanh_normal (Brax's squashed Gaussian with a per-state std)

@@ -17,6 +17,7 @@ from google.protobuf.descriptor import Descriptor, EnumDescriptor, FieldDescript
 from google.protobuf.message import Message
 
 from joshua.config.errors import ConfigError
+from joshua.config.removed import removed_field_error
 from joshua.proto import joshua_pb2
 
 # Hydra's key for a class path; stored in the proto field `target` of the same message.
@@ -104,6 +105,9 @@ def check_fields(data: Mapping[str, Any], descriptor: Descriptor, path: str = ""
         here = f"{path}.{key}" if path else str(key)
         field = fields.get(name)
         if field is None:
+            removed = removed_field_error(descriptor.full_name, str(key), here)
+            if removed is not None:
+                raise removed
             raise ConfigError(
                 f"unknown field {here!r} in {descriptor.name}{closest(str(key), _field_names(descriptor))}; "
                 f"valid fields: {', '.join(_field_names(descriptor))}"

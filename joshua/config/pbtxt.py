@@ -10,6 +10,7 @@ from google.protobuf import text_format
 
 from joshua.config.compile import closest
 from joshua.config.errors import ConfigError
+from joshua.config.removed import removed_field_error
 from joshua.config.secrets import drop_redacted, redact_config
 from joshua.proto import joshua_pb2
 
@@ -50,6 +51,10 @@ def parse_pbtxt(text: str, source: str = "<string>") -> joshua_pb2.SystemConfig:
         located = _LOCATION.match(detail)
         if located:
             line, col, detail = int(located.group(1)), int(located.group(2)), located.group(3)
+        unknown = _UNKNOWN_FIELD.search(detail)
+        removed = unknown and removed_field_error(unknown.group(1), unknown.group(2), f"{source}:{line}:{col}")
+        if removed:
+            raise removed from err
         raise ConfigError(f"{source}:{line}:{col}: {_explain(detail)}") from err
     return message
 

@@ -103,10 +103,7 @@ class PPOValues:
     adam_eps: float = _setting(1e-5, POSITIVE, "Adam epsilon")
     segment_length: int = _setting(0, NON_NEGATIVE, ">0: Brax's per-minibatch GAE on segments of this length")
     policy_distribution: str = _setting("gaussian", DISTRIBUTIONS, "CleanRL's Gaussian or Brax's tanh-normal")
-    stacked_trunks: bool = _setting(True, doc="actor and critic trunks as one stacked MLP")
-    flat_params: bool = _setting(True, doc="the minibatch steps carry parameters as one flat vector")
     network_init: str = _setting("orthogonal", NETWORK_INITS, "CleanRL's or Brax's initial weights")
-    recompute_advantages: bool = _setting(False, doc="GAE again with the current value function every epoch")
     advantage_form: str = _setting("gae", ADVANTAGE_FORMS, "gae, or Brax's vtrace policy advantage")
     obs_clip: float = _setting(CLEANRL_OBS_CLIP, FINITE, "± clip of normalised observations; <= 0: none")
 
@@ -159,9 +156,6 @@ def check_ppo(values: PPOValues, path: str = PPO_PATH) -> None:
     if v.segment_length and v.num_steps % v.segment_length:
         raise ConfigError(f"{path}.segment_length = {v.segment_length} must divide num_steps = {v.num_steps} "
                           f"(allowed: a divisor of {v.num_steps})")
-    if v.recompute_advantages and (v.segment_length or v.norm_adv_batch):
-        raise ConfigError(f"{path}.recompute_advantages: per epoch with CleanRL's scheme only; segment_length > 0 "
-                          "recomputes per minibatch, norm_adv_batch normalises before the epochs")
     if v.segment_length and v.norm_adv_batch:
         raise ConfigError(f"{path}: norm_adv_batch needs advantages before the epochs; segment_length > 0 "
                           "recomputes them per minibatch")

@@ -296,7 +296,7 @@ class TaskConfig(_message.Message):
     def __init__(self, name: _Optional[str] = ..., mjcf: _Optional[str] = ..., observations: _Optional[_Iterable[_Union[TermConfig, _Mapping]]] = ..., rewards: _Optional[_Iterable[_Union[TermConfig, _Mapping]]] = ..., terminations: _Optional[_Iterable[_Union[TermConfig, _Mapping]]] = ..., resets: _Optional[_Iterable[_Union[TermConfig, _Mapping]]] = ..., control_dt: _Optional[float] = ..., physics_substeps: _Optional[int] = ..., episode_length: _Optional[int] = ..., solver: _Optional[_Union[_struct_pb2.Struct, _Mapping]] = ..., auto_reset: _Optional[str] = ..., params: _Optional[_Union[_struct_pb2.Struct, _Mapping]] = ...) -> None: ...
 
 class PPOConfig(_message.Message):
-    __slots__ = ("num_envs", "total_timesteps", "num_steps", "learning_rate", "anneal_lr", "gamma", "gae_lambda", "update_epochs", "num_minibatches", "clip_coef", "clip_vloss", "ent_coef", "vf_coef", "max_grad_norm", "norm_adv", "normalize_observations", "reward_scale", "hidden_sizes", "activation", "target_kl", "init_log_std", "shared_backbone", "eval_envs", "lr_schedule", "desired_kl", "min_learning_rate", "max_learning_rate", "norm_adv_batch", "adam_eps", "segment_length", "policy_distribution", "stacked_trunks", "flat_params", "network_init", "recompute_advantages", "advantage_form", "obs_clip")
+    __slots__ = ("num_envs", "total_timesteps", "num_steps", "learning_rate", "anneal_lr", "gamma", "gae_lambda", "update_epochs", "num_minibatches", "clip_coef", "clip_vloss", "ent_coef", "vf_coef", "max_grad_norm", "norm_adv", "normalize_observations", "reward_scale", "hidden_sizes", "activation", "target_kl", "init_log_std", "shared_backbone", "eval_envs", "lr_schedule", "desired_kl", "min_learning_rate", "max_learning_rate", "norm_adv_batch", "adam_eps", "segment_length", "policy_distribution", "network_init", "advantage_form", "obs_clip")
     NUM_ENVS_FIELD_NUMBER: _ClassVar[int]
     TOTAL_TIMESTEPS_FIELD_NUMBER: _ClassVar[int]
     NUM_STEPS_FIELD_NUMBER: _ClassVar[int]
@@ -328,10 +328,7 @@ class PPOConfig(_message.Message):
     ADAM_EPS_FIELD_NUMBER: _ClassVar[int]
     SEGMENT_LENGTH_FIELD_NUMBER: _ClassVar[int]
     POLICY_DISTRIBUTION_FIELD_NUMBER: _ClassVar[int]
-    STACKED_TRUNKS_FIELD_NUMBER: _ClassVar[int]
-    FLAT_PARAMS_FIELD_NUMBER: _ClassVar[int]
     NETWORK_INIT_FIELD_NUMBER: _ClassVar[int]
-    RECOMPUTE_ADVANTAGES_FIELD_NUMBER: _ClassVar[int]
     ADVANTAGE_FORM_FIELD_NUMBER: _ClassVar[int]
     OBS_CLIP_FIELD_NUMBER: _ClassVar[int]
     num_envs: int
@@ -365,13 +362,10 @@ class PPOConfig(_message.Message):
     adam_eps: float
     segment_length: int
     policy_distribution: str
-    stacked_trunks: bool
-    flat_params: bool
     network_init: str
-    recompute_advantages: bool
     advantage_form: str
     obs_clip: float
-    def __init__(self, num_envs: _Optional[int] = ..., total_timesteps: _Optional[int] = ..., num_steps: _Optional[int] = ..., learning_rate: _Optional[float] = ..., anneal_lr: _Optional[bool] = ..., gamma: _Optional[float] = ..., gae_lambda: _Optional[float] = ..., update_epochs: _Optional[int] = ..., num_minibatches: _Optional[int] = ..., clip_coef: _Optional[float] = ..., clip_vloss: _Optional[bool] = ..., ent_coef: _Optional[float] = ..., vf_coef: _Optional[float] = ..., max_grad_norm: _Optional[float] = ..., norm_adv: _Optional[bool] = ..., normalize_observations: _Optional[bool] = ..., reward_scale: _Optional[float] = ..., hidden_sizes: _Optional[_Iterable[int]] = ..., activation: _Optional[str] = ..., target_kl: _Optional[float] = ..., init_log_std: _Optional[float] = ..., shared_backbone: _Optional[bool] = ..., eval_envs: _Optional[int] = ..., lr_schedule: _Optional[str] = ..., desired_kl: _Optional[float] = ..., min_learning_rate: _Optional[float] = ..., max_learning_rate: _Optional[float] = ..., norm_adv_batch: _Optional[bool] = ..., adam_eps: _Optional[float] = ..., segment_length: _Optional[int] = ..., policy_distribution: _Optional[str] = ..., stacked_trunks: _Optional[bool] = ..., flat_params: _Optional[bool] = ..., network_init: _Optional[str] = ..., recompute_advantages: _Optional[bool] = ..., advantage_form: _Optional[str] = ..., obs_clip: _Optional[float] = ...) -> None: ...
+    def __init__(self, num_envs: _Optional[int] = ..., total_timesteps: _Optional[int] = ..., num_steps: _Optional[int] = ..., learning_rate: _Optional[float] = ..., anneal_lr: _Optional[bool] = ..., gamma: _Optional[float] = ..., gae_lambda: _Optional[float] = ..., update_epochs: _Optional[int] = ..., num_minibatches: _Optional[int] = ..., clip_coef: _Optional[float] = ..., clip_vloss: _Optional[bool] = ..., ent_coef: _Optional[float] = ..., vf_coef: _Optional[float] = ..., max_grad_norm: _Optional[float] = ..., norm_adv: _Optional[bool] = ..., normalize_observations: _Optional[bool] = ..., reward_scale: _Optional[float] = ..., hidden_sizes: _Optional[_Iterable[int]] = ..., activation: _Optional[str] = ..., target_kl: _Optional[float] = ..., init_log_std: _Optional[float] = ..., shared_backbone: _Optional[bool] = ..., eval_envs: _Optional[int] = ..., lr_schedule: _Optional[str] = ..., desired_kl: _Optional[float] = ..., min_learning_rate: _Optional[float] = ..., max_learning_rate: _Optional[float] = ..., norm_adv_batch: _Optional[bool] = ..., adam_eps: _Optional[float] = ..., segment_length: _Optional[int] = ..., policy_distribution: _Optional[str] = ..., network_init: _Optional[str] = ..., advantage_form: _Optional[str] = ..., obs_clip: _Optional[float] = ...) -> None: ...
 
 class TrainingConfig(_message.Message):
     __slots__ = ("backend", "task", "ppo", "seed", "output_dir", "resume", "save_interval", "log_interval", "video_interval", "viewer", "distributed", "lerobot", "max_seconds", "video_steps")

@@ -64,13 +64,16 @@ def ppo_settings(ppo: joshua_pb2.PPOConfig):
 
 
 # The settings that fix the layout of the saved parameters and optimizer state.
-LAYOUT_SETTINGS = ("hidden_sizes", "activation", "shared_backbone", "policy_distribution", "stacked_trunks",
-                   "flat_params")
+LAYOUT_SETTINGS = ("hidden_sizes", "activation", "shared_backbone", "policy_distribution")
+# What every checkpoint of this trainer records about how its optimizer state is stored (with the
+# network's STACKED_TRUNKS): over one flat parameter vector, which the minibatch steps carry.
+# A checkpoint without these records was written in a layout that is no longer built.
+SAVED_OPT_STATE = {"flat_params": True}
 
 
 def check_resumable(metadata: dict[str, Any], cfg, resume: str, env=None) -> None:
     """A checkpoint restores only into the task spec and layout it was saved with: name what differs."""
-    from joshua.train.ppo.networks import OLDER_CHECKPOINT_NETWORK
+    from joshua.train.ppo.networks import OLDER_CHECKPOINT_NETWORK, stacked_layout_error
 
     if env is not None:
         spec = env.metadata()
@@ -81,7 +84,14 @@ def check_resumable(metadata: dict[str, Any], cfg, resume: str, env=None) -> Non
             raise ConfigError(f"ai.training.resume={resume}: the checkpoint does not fit this run; it has "
                               f"{', '.join(differ)}; resume it with task={metadata.get('task')} or start a new run")
 
-    saved = {**OLDER_CHECKPOINT_NETWORK, "flat_params": False, **metadata.get("ppo", {}), **metadata.get("network", {})}
+    saved = {**OLDER_CHECKPOINT_NETWORK, **metadata.get("ppo", {}), **metadata.get("network", {})}
+    if (why := stacked_layout_error(saved)) is not None:
+        raise ConfigError(f"ai.training.resume={resume}: {why}")
+    if not saved.get("flat_params", False):
+        raise ConfigError(f"ai.training.resume={resume}: the checkpoint holds its optimizer state per parameter "
+                          "(its ppo metadata lacks flat_params: true), an older layout that this version no "
+                          "longer builds: the optimizer state is over one flat parameter vector now; start a "
+                          "new run")
     for name in LAYOUT_SETTINGS:
         was, now = saved.get(name), getattr(cfg, name)
         if name == "hidden_sizes":
@@ -168,6 +178,7 @@ def train_mjx(config: joshua_pb2.SystemConfig, tracker) -> TrainResult:
     from joshua.tracking import NullTracker
     from joshua.train import checkpoint as ckpt
     from joshua.train.distributed import initialize_from_config, is_primary, process_0_decides
+    from joshua.train.ppo.networks import STACKED_TRUNKS
     from joshua.train.ppo.rollout import evaluate
     from joshua.train.ppo.update import init_train_state, make_mesh, replicate, reset_envs
 
@@ -206,9 +217,9 @@ def train_mjx(config: joshua_pb2.SystemConfig, tracker) -> TrainResult:
         **env.metadata(),
         "network": {"hidden_sizes": list(cfg.hidden_sizes), "activation": cfg.activation,
                     "shared_backbone": cfg.shared_backbone, "init_log_std": cfg.init_log_std,
-                    "policy_distribution": cfg.policy_distribution, "stacked_trunks": cfg.stacked_trunks,
-                    "network_init": cfg.network_init},
-        "ppo": {f.name: getattr(cfg, f.name) for f in fields(cfg)},
+                    "policy_distribution": cfg.policy_distribution, "network_init": cfg.network_init,
+                    **STACKED_TRUNKS},
+        "ppo": {**{f.name: getattr(cfg, f.name) for f in fields(cfg)}, **SAVED_OPT_STATE},
         "seed": int(tc.seed),
         "config": message_to_dict(redact_config(config)),  # metadata.json is written: no secrets in it
     }

@@ -26,13 +26,15 @@ GAMMA, LAMBDA, CLIP, REWARD_SCALE = 0.97, 0.95, 0.3, 10.0
 
 
 def as_brax(params: dict) -> brax_losses.PPONetworkParams:
-    """Our separate-trunk ActorCritic's weights in Brax's layout: hidden_0/1 the trunk, hidden_2 the head."""
+    """Our separate-trunk ActorCritic's weights in Brax's layout: hidden_0/1 the trunk (ours stacked,
+    [actor, critic] on the leading axis), hidden_2 the head."""
     p = params["params"]
 
-    def mlp(trunk: str, head: str) -> dict:
-        return {"params": {"hidden_0": p[trunk]["Dense_0"], "hidden_1": p[trunk]["Dense_1"], "hidden_2": p[head]}}
+    def mlp(trunk: int, head: str) -> dict:
+        layers = {f"hidden_{i}": jax.tree.map(lambda w: w[trunk], p["trunks"][f"Dense_{i}"]) for i in (0, 1)}
+        return {"params": {**layers, "hidden_2": p[head]}}
 
-    return brax_losses.PPONetworkParams(policy=mlp("actor", "Dense_0"), value=mlp("critic", "Dense_1"))
+    return brax_losses.PPONetworkParams(policy=mlp(0, "Dense_0"), value=mlp(1, "Dense_1"))
 
 
 def test_vtrace_advantage_is_braxs_and_the_targets_are_shared():
@@ -62,7 +64,7 @@ def test_vtrace_advantage_is_braxs_and_the_targets_are_shared():
 
 @pytest.mark.parametrize("form", ["vtrace", "gae"])
 def test_segment_loss_is_braxs_ppo_loss(form):
-    net = ActorCritic(ACT, HIDDEN, "swish", distribution="tanh_normal", stacked=False, weight_init="lecun_uniform")
+    net = ActorCritic(ACT, HIDDEN, "swish", distribution="tanh_normal", weight_init="lecun_uniform")
     params = net.init(jax.random.PRNGKey(0), jnp.zeros((1, OBS)))
     k = jax.random.split(jax.random.PRNGKey(1), 6)
     obs = 2.0 * jax.random.normal(k[0], (SEGMENTS, LENGTH, OBS)) + 1.0

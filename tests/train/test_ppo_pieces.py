@@ -11,7 +11,7 @@ import pytest
 
 from joshua.train.ppo.gae import compute_gae
 from joshua.train.ppo.loss import normalize_advantages, policy_loss, ppo_loss, value_loss
-from joshua.train.ppo.networks import ActorCritic, Normalizer, gaussian_entropy, gaussian_log_prob
+from joshua.train.ppo.networks import MLP, ActorCritic, Normalizer, gaussian_entropy, gaussian_log_prob
 
 
 def test_gae_hand_computed():
@@ -119,34 +119,30 @@ def test_observation_clip_is_cleanrls_or_none():
         assert init_train_state(make_env(training.task), ppo_settings(training.ppo), 0).normalizer.clip == clip
 
 
-def test_stacked_trunks_compute_the_two_separate_mlps():
-    """The stacked layout is the separate actor and critic, slice for slice; the deployed numpy
-    forward reads either layout."""
-    from joshua.models.ppo_policy import NumpyActorCritic
-
-    separate, stacked = ActorCritic(3, (16, 8), "swish"), ActorCritic(3, (16, 8), "swish", stacked=True)
-    p_sep = separate.init(jax.random.PRNGKey(0), jnp.zeros((1, 5)))["params"]
-    p_stk = stacked.init(jax.random.PRNGKey(0), jnp.zeros((1, 5)))["params"]
-    assert p_stk["trunks"]["Dense_1"]["kernel"].shape == (2, 16, 8)
-    trunks = {f"Dense_{i}": jax.tree.map(lambda a, b: jnp.stack([a, b]), p_sep["actor"][f"Dense_{i}"],
-                                         p_sep["critic"][f"Dense_{i}"]) for i in (0, 1)}
-    as_stacked = {"params": {**{k: v for k, v in p_sep.items() if k not in ("actor", "critic")}, "trunks": trunks}}
+def test_stacked_trunks_are_an_actor_and_a_critic_mlp():
+    """Separate trunks are one stacked module ("trunks", [actor, critic] on the leading axis): slice 0
+    is the actor's MLP under the policy head, slice 1 the critic's under the value head, each
+    initialised on its own."""
+    net = ActorCritic(3, (16, 8), "swish")
+    params = net.init(jax.random.PRNGKey(0), jnp.zeros((1, 5)))["params"]
+    assert set(params) == {"trunks", "Dense_0", "Dense_1", "log_std"}
+    assert params["trunks"]["Dense_1"]["kernel"].shape == (2, 16, 8)
     obs = jax.random.normal(jax.random.PRNGKey(1), (4, 5))
-    for a, b in zip(separate.apply({"params": p_sep}, obs), stacked.apply(as_stacked, obs), strict=True):
-        np.testing.assert_allclose(a, b, rtol=1e-6, atol=1e-6)
-    numpy_net = NumpyActorCritic(jax.device_get(as_stacked), {"hidden_sizes": [16, 8], "activation": "swish"})
-    for a, b in zip(stacked.apply(as_stacked, obs), numpy_net(np.asarray(obs)), strict=True):
-        np.testing.assert_allclose(a, b, rtol=1e-5, atol=1e-5)
+    mean, _, value = net.apply({"params": params}, obs)
+    for i, (out, head) in enumerate(((mean, "Dense_0"), (value[..., None], "Dense_1"))):
+        hidden = MLP((16, 8), "swish").apply({"params": jax.tree.map(lambda w, i=i: w[i], params["trunks"])}, obs)
+        np.testing.assert_allclose(hidden @ params[head]["kernel"] + params[head]["bias"], out, rtol=1e-5, atol=1e-6)
+    first = np.asarray(params["trunks"]["Dense_0"]["kernel"])
+    assert not np.allclose(first[0], first[1])
 
 
-@pytest.mark.parametrize("stacked", [False, True])
-def test_network_init_orthogonal_or_brax_lecun_uniform(stacked):
+def test_network_init_orthogonal_or_brax_lecun_uniform():
     """CleanRL's init: orthogonal hidden kernels (gain √2) and a policy head scaled to 0.01. Brax's:
     lecun_uniform everywhere, heads too, i.e. uniform within ±√(3 / fan_in)."""
     obs = jnp.zeros((1, 64))
-    cleanrl = ActorCritic(4, (128, 128), stacked=stacked).init(jax.random.PRNGKey(0), obs)["params"]
-    brax = ActorCritic(4, (128, 128), stacked=stacked, weight_init="lecun_uniform").init(jax.random.PRNGKey(0), obs)["params"]
-    hidden = (lambda p: p["trunks"]["Dense_1"]["kernel"][0]) if stacked else (lambda p: p["actor"]["Dense_1"]["kernel"])
+    cleanrl = ActorCritic(4, (128, 128)).init(jax.random.PRNGKey(0), obs)["params"]
+    brax = ActorCritic(4, (128, 128), weight_init="lecun_uniform").init(jax.random.PRNGKey(0), obs)["params"]
+    hidden = lambda p: p["trunks"]["Dense_1"]["kernel"][0]  # noqa: E731 - the actor's
     w = np.asarray(hidden(cleanrl))
     np.testing.assert_allclose(w.T @ w, 2.0 * np.eye(128), atol=1e-4)  # orthogonal, gain √2
     assert np.abs(np.asarray(cleanrl["Dense_0"]["kernel"])).max() < 0.01  # the policy head

@@ -119,17 +119,6 @@ def test_bad_segment_lengths_name_the_field():
         PPOSettings(num_steps=8, segment_length=4, norm_adv_batch=True)
 
 
-def test_flat_parameters_give_the_same_update(reach_env):
-    """Carrying the parameters as one flat vector through the minibatch steps is a layout, not a
-    change of the update: two updates of 2 epochs × 2 minibatches land on the same parameters."""
-    base = dict(num_envs=8, num_steps=8, update_epochs=2, num_minibatches=2, hidden_sizes=(16, 16),
-                learning_rate=1e-2, gamma=0.97, ent_coef=0.01)
-    params = [params_after_two_updates(reach_env, PPOSettings(**base, flat_params=flat)) for flat in (False, True)]
-    assert jax.tree.structure(params[0]) == jax.tree.structure(params[1])
-    for a, b in zip(*map(jax.tree.leaves, params), strict=True):
-        np.testing.assert_allclose(np.asarray(b), np.asarray(a), rtol=1e-4, atol=1e-6)
-
-
 def test_seeds_in_one_vmapped_update_are_the_separate_runs(reach_env):
     """`make_update(seeds=2)`: two seeds' runs stacked in one update land where each seed's own run
     does (a batched run for curve statistics must not change what a run learns)."""
@@ -152,18 +141,3 @@ def test_seeds_in_one_vmapped_update_are_the_separate_runs(reach_env):
     # the two seeds' runs differ: the stack is not one run repeated
     first = jax.tree.leaves(together)[0]
     assert not np.allclose(np.asarray(first)[0], np.asarray(first)[1])
-
-
-def test_advantages_recomputed_per_epoch(reach_env):
-    """`recompute_advantages`: before the first epoch the value function is the rollout's, so one
-    epoch (no obs normalisation) is the CleanRL update; with two epochs the second one's GAE uses the
-    updated critic, and the update differs."""
-    base = dict(num_envs=8, num_steps=8, num_minibatches=2, hidden_sizes=(16, 16), learning_rate=1e-2,
-                normalize_observations=False, gamma=0.97, ent_coef=0.01)
-    for epochs, same in ((1, True), (2, False)):
-        params = [jax.tree.leaves(params_after_two_updates(
-            reach_env, PPOSettings(**base, update_epochs=epochs, recompute_advantages=again))) for again in (False, True)]
-        close = all(np.allclose(np.asarray(b), np.asarray(a), rtol=1e-3, atol=1e-5) for a, b in zip(*params, strict=True))
-        assert close is same, epochs
-    with pytest.raises(ValueError, match="recompute_advantages"):
-        PPOSettings(num_steps=8, segment_length=4, recompute_advantages=True)

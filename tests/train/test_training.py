@@ -116,8 +116,8 @@ def test_reach_policy_drives_the_sim_robot_over_ros(first_run, tmp_path):
 def test_resume_names_a_setting_that_changes_the_saved_layout(first_run, tmp_path):
     _, out = first_run
     config = compose_system_config("train", TINY + [f"ai.training.output_dir={tmp_path}", f"resume={out}",
-                                                     "backend.stacked_trunks=false"])
-    with pytest.raises(ConfigError, match=r"backend\.stacked_trunks=True, this run has False"):
+                                                     "backend.activation=tanh"])
+    with pytest.raises(ConfigError, match=r"backend\.activation='relu', this run has 'tanh'"):
         run_training(config)
 
 

@@ -47,7 +47,9 @@ class MLP(nn.Module):
 
 
 # The actor's and the critic's trunks as one module with stacked parameters (leading axis 2):
-# each layer is one batched matmul for both nets, in the forward and the backward pass.
+# each layer is one batched matmul for both nets, in the forward and the backward pass. PPO's
+# minibatch steps on a GPU are bound by kernel count, not FLOPs, so this is the only layout of
+# separate trunks.
 TwinMLP = nn.vmap(MLP, variable_axes={"params": 0}, split_rngs={"params": True}, in_axes=None, out_axes=0,
                   axis_size=2)
 
@@ -55,13 +57,28 @@ TwinMLP = nn.vmap(MLP, variable_axes={"params": 0}, split_rngs={"params": True},
 # Network settings a checkpoint's metadata may lack, at the values the checkpoints written before
 # each setting existed were trained with.
 OLDER_CHECKPOINT_NETWORK = {"activation": "relu", "shared_backbone": False, "init_log_std": 0.0,
-                            "policy_distribution": "gaussian", "stacked_trunks": False, "network_init": "orthogonal"}
+                            "policy_distribution": "gaussian", "network_init": "orthogonal"}
+
+
+# How separate trunks are saved: one stacked module, "trunks". Checkpoints record it in their network
+# metadata; those without the record hold two modules ("actor", "critic"), a layout no longer built.
+STACKED_TRUNKS = {"stacked_trunks": True}
+
+
+def stacked_layout_error(network: dict) -> str | None:
+    """Why a checkpoint's network metadata does not describe this ActorCritic's parameter layout,
+    or None when it does."""
+    if network.get("shared_backbone", False) or network.get("stacked_trunks", False):
+        return None
+    return ("the checkpoint holds its actor and critic trunks as two modules (its network metadata lacks "
+            "stacked_trunks: true), an older layout that this version no longer builds: "
+            "the trunks are one stacked MLP now; train a new policy")
 
 
 class ActorCritic(nn.Module):
-    """obs → (action mean, log std, value). `stacked`: separate actor and critic trunks held as one
-    stack ("trunks", [actor, critic] on the leading axis), the same function as two MLPs in half
-    the kernels; PPO's minibatch steps on a GPU are bound by kernel count, not FLOPs."""
+    """obs → (action mean, log std, value). Separate actor and critic trunks are held as one stack
+    ("trunks", [actor, critic] on the leading axis), the same function as two MLPs in half the
+    kernels; `shared_backbone`: one trunk ("trunk") under both heads."""
 
     action_size: int
     hidden_sizes: Sequence[int] = (256, 256)
@@ -69,27 +86,26 @@ class ActorCritic(nn.Module):
     shared_backbone: bool = False
     init_log_std: float = 0.0
     distribution: str = "gaussian"
-    stacked: bool = False
     weight_init: str = "orthogonal"   # network_init: "orthogonal" (CleanRL) or "lecun_uniform" (Brax)
 
     @classmethod
     def from_metadata(cls, action_size: int, network: dict) -> ActorCritic:
         """The network a checkpoint's metadata ("network") describes; older checkpoints lack the
-        later keys and get the layouts they were trained with."""
+        later keys and get the settings they were trained with. A checkpoint with two-module trunks
+        is a ValueError that says so."""
         n = {**OLDER_CHECKPOINT_NETWORK, **network}
+        if (why := stacked_layout_error(n)) is not None:
+            raise ValueError(why)
         return cls(action_size, tuple(n["hidden_sizes"]), n["activation"], n["shared_backbone"], n["init_log_std"],
-                   n["policy_distribution"], n["stacked_trunks"], n["network_init"])
+                   n["policy_distribution"], n["network_init"])
 
     @nn.compact
     def __call__(self, obs: jax.Array) -> tuple[jax.Array, jax.Array, jax.Array]:
         if self.shared_backbone:
             trunk = MLP(self.hidden_sizes, self.activation, self.weight_init, name="trunk")(obs)
             pi, vf = trunk, trunk
-        elif self.stacked:
-            pi, vf = TwinMLP(self.hidden_sizes, self.activation, self.weight_init, name="trunks")(obs)
         else:
-            pi = MLP(self.hidden_sizes, self.activation, self.weight_init, name="actor")(obs)
-            vf = MLP(self.hidden_sizes, self.activation, self.weight_init, name="critic")(obs)
+            pi, vf = TwinMLP(self.hidden_sizes, self.activation, self.weight_init, name="trunks")(obs)
         squash = self.distribution == "tanh_normal"
         # the policy head first (Dense_0), the value head second (Dense_1): PPO_POLICY reads them by name
         head = _dense((2 if squash else 1) * self.action_size, 0.01, self.weight_init)(pi)

@@ -61,7 +61,7 @@ class PPOSettings(PPOValues):
 
     def network(self, action_size: int) -> ActorCritic:
         return ActorCritic(action_size, tuple(self.hidden_sizes), self.activation, self.shared_backbone,
-                           self.init_log_std, self.policy_distribution, self.stacked_trunks, self.network_init)
+                           self.init_log_std, self.policy_distribution, self.network_init)
 
 
 @struct.dataclass
@@ -91,7 +91,7 @@ def init_train_state(env: MjxEnv, cfg: PPOSettings, seed: int) -> TrainState:
     params = net.init(init_key, jnp.zeros((1, env.observation_size)))
     return TrainState(
         params=params,
-        opt_state=make_optimizer(cfg).init(ravel_pytree(params)[0] if cfg.flat_params else params),
+        opt_state=make_optimizer(cfg).init(ravel_pytree(params)[0]),  # the minibatch steps' flat vector
         normalizer=Normalizer.create(env.observation_size, observation_clip(cfg.obs_clip)),
         key=key,
         env_steps=jnp.zeros((), jnp.int64 if jax.config.jax_enable_x64 else jnp.int32),
@@ -205,16 +205,17 @@ def make_update(env: MjxEnv, cfg: PPOSettings, mesh: Mesh, seeds: int = 0):
 
     stat_names = STATS + ((KL_STAT,) if cfg.adaptive_lr else ())
 
-    def sgd_step(carry: tuple, rows: jax.Array, columns: Columns, unravel=None) -> tuple[tuple, jax.Array]:
+    def sgd_step(carry: tuple, rows: jax.Array, columns: Columns, unravel) -> tuple[tuple, jax.Array]:
+        """One Adam step. The carry holds the parameters and Adam's moments as one flat vector each
+        (one buffer per carried tree, where the tree is a buffer per leaf); the loss sees the tree."""
         params, opt_state, stop = carry
         batch = columns.unpack(rows)
-        tree = unravel or (lambda p: p)  # flat_params: the loss sees the tree, the step the flat vector  # noqa: E731
         if segment:
-            grads, stats = jax.grad(lambda p, *a: segment_ppo_loss(tree(p), *a), has_aux=True)(
+            grads, stats = jax.grad(lambda p, *a: segment_ppo_loss(unravel(p), *a), has_aux=True)(
                 params, apply_fn, batch, gae, cfg.norm_adv, mb_axis, cfg.clip_coef, cfg.clip_vloss, cfg.vf_coef,
                 cfg.ent_coef, cfg.squash)
         else:
-            grads, stats = jax.grad(lambda p, *a: ppo_loss(tree(p), *a), has_aux=True)(
+            grads, stats = jax.grad(lambda p, *a: ppo_loss(unravel(p), *a), has_aux=True)(
                 params, apply_fn, batch, cfg.clip_coef, cfg.clip_vloss, cfg.vf_coef, cfg.ent_coef, cfg.squash)
         stats = jnp.stack([stats[name] for name in stat_names])  # one vector: one all-reduce, one output
         if mb_axis:
@@ -236,24 +237,7 @@ def make_update(env: MjxEnv, cfg: PPOSettings, mesh: Mesh, seeds: int = 0):
         return compute_gae(rewards * cfg.reward_scale, values, bootstrap, dones, truncations, cfg.gamma,
                            cfg.gae_lambda, cfg.advantage_form)
 
-    def with_current_advantages(packed: jax.Array, columns: Columns, params: Any, unroll: dict[str, jax.Array]
-                                ) -> jax.Array:
-        """The batch with advantages and value targets from GAE under the current value function
-        (`unroll`: the rollout's time-major rewards, dones and truncations and the normalised obs
-        after it, whose value bootstraps the last step)."""
-        obs = packed[:, columns.span("obs")]
-        _, _, values = apply_fn(params, jnp.concatenate([obs, unroll["last_obs"]], axis=0))
-        values = jax.lax.stop_gradient(values)
-        steps = unroll["reward"].shape[0]
-        advantages, targets = gae(unroll["reward"], values[:-local_envs].reshape(steps, local_envs),
-                                  values[-local_envs:], unroll["done"], unroll["truncation"])
-        packed = packed.at[:, columns.span("advantage")].set(advantages.reshape(-1, 1))
-        return packed.at[:, columns.span("target")].set(targets.reshape(-1, 1))
-
-    def epoch(carry: tuple, key: jax.Array, packed: jax.Array, columns: Columns, unravel=None,
-              unroll: dict[str, jax.Array] | None = None) -> tuple[tuple, jax.Array]:
-        if unroll is not None:  # recompute_advantages
-            packed = with_current_advantages(packed, columns, unravel(carry[0]) if unravel else carry[0], unroll)
+    def epoch(carry: tuple, key: jax.Array, packed: jax.Array, columns: Columns, unravel) -> tuple[tuple, jax.Array]:
         perm = jax.random.permutation(key, local_batch)
         shuffled = packed[perm].reshape((cfg.num_minibatches, -1, packed.shape[-1]))
         if cfg.norm_adv and not cfg.norm_adv_batch and not segment:  # per minibatch, all at once
@@ -288,19 +272,14 @@ def make_update(env: MjxEnv, cfg: PPOSettings, mesh: Mesh, seeds: int = 0):
             data["old_mean"], data["old_log_std"] = old_mean, old_log_std
         # Different shuffles per device (their data differ anyway); one stream per update.
         perm_key = jax.random.fold_in(perm_key, jax.lax.axis_index(AXIS))
-        params, unravel = ravel_pytree(ts.params) if cfg.flat_params else (ts.params, None)
+        params, unravel = ravel_pytree(ts.params)
         carry = (params, ts.opt_state, jnp.zeros((), bool))
         columns = Columns.of(data)
-        unroll = None
-        if cfg.recompute_advantages:
-            unroll = {"reward": traj["reward"], "done": traj["done"], "truncation": traj["truncation"],
-                      "last_obs": normalizer(env_state.obs)}
         (params, opt_state, _), stats = jax.lax.scan(
-            partial(epoch, packed=columns.pack(data), columns=columns, unravel=unravel, unroll=unroll), carry,
+            partial(epoch, packed=columns.pack(data), columns=columns, unravel=unravel), carry,
             jax.random.split(perm_key, cfg.update_epochs)
         )
-        if unravel is not None:
-            params = unravel(params)
+        params = unravel(params)
         metrics = episode_metrics(traj, AXIS)
         metrics.update(zip(stat_names, jnp.mean(stats.reshape(-1, len(stat_names)), axis=0), strict=True))
         if cfg.adaptive_lr:

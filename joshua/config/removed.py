@@ -1,0 +1,42 @@
+"""Settings that no longer exist, with what each did and what replaces it.
+
+A config written before a setting was removed (a Hydra YAML, a `+backend.x=...` override or a saved
+`system_config.pbtxt`) fails with a `ConfigError` that says so, instead of protobuf's bare "no field
+named". The proto keeps each removed field's number and name `reserved`; a test keeps that list and
+this table equal.
+"""
+
+from __future__ import annotations
+
+from joshua.config.errors import ConfigError
+
+# message full name → {removed field: what it did and what to do now}
+REMOVED_FIELDS: dict[str, dict[str, str]] = {
+    "joshua.PPOConfig": {
+        "stacked_trunks": (
+            "it chose how separate actor and critic trunks are held: one stacked MLP (true) or two "
+            "modules (false), the same function. The stacked MLP (the default) is now the only layout"
+        ),
+        "flat_params": (
+            "it chose whether the minibatch steps carry the parameters and Adam moments as one flat "
+            "vector (true) or as the tree (false), the same update. The flat vector (the default) is "
+            "now the only form"
+        ),
+        "recompute_advantages": (
+            "true recomputed the advantages with the current value function before every epoch. "
+            "Advantages are now computed once per update from the rollout's values (the default, "
+            "CleanRL's scheme), the only form with segment_length 0; segment_length > 0 recomputes "
+            "them per minibatch (Brax's scheme)"
+        ),
+    },
+}
+
+
+def removed_field_error(message_name: str, field: str, where: str) -> ConfigError | None:
+    """The error for a removed field (`message_name` full or short, `where` its path or location),
+    or None when `field` was never removed from that message."""
+    full = message_name if "." in message_name else f"joshua.{message_name}"
+    why = REMOVED_FIELDS.get(full, {}).get(field)
+    if why is None:
+        return None
+    return ConfigError(f"{where}: the setting {field!r} was removed; {why}. Delete it from the config.")
