@@ -133,15 +133,14 @@ def acting_rate(env, num_envs: int, steps: int, reps: int) -> float:
                       state, num_envs * steps, reps)
 
 
-FAST_FORMS = {"stock": (), "fused": ("fused_solve",), "ls": ("unroll_linesearch",),
-              "fused_ls": ("fused_solve", "unroll_linesearch")}
+FAST_FORMS = {"stock": False, "fused": True}  # the value of solver.fused_solve
 
 
 def env_forms(unroll_check: bool, fast_check: bool, fast_forms: str = "") -> dict[str, list[str]]:
     """The forms of our env to time (same physics, other compiled code): the substep loop rolled and
-    unrolled (--unroll-check); stock MJX, the fused SPD solves, the unrolled line search and both
-    (--fast-check, joshua/envs/fast_mjx.py; `fast_forms` a comma list of FAST_FORMS names, all when
-    empty); else the defaults."""
+    unrolled (--unroll-check); stock MJX and the fused SPD solves (--fast-check,
+    joshua/envs/fast_mjx.py; `fast_forms` a comma list of FAST_FORMS names, all when empty); else
+    the defaults."""
     chosen = [f for f in fast_forms.split(",") if f] or list(FAST_FORMS)
     if unknown := set(chosen) - set(FAST_FORMS):
         raise ValueError(f"--fast-forms: unknown {sorted(unknown)}; allowed: {', '.join(FAST_FORMS)}")
@@ -150,7 +149,7 @@ def env_forms(unroll_check: bool, fast_check: bool, fast_forms: str = "") -> dic
         forms = {f"unroll_{str(u).lower()}": [f"++ai.training.task.solver.unroll_substeps={u}"] for u in (False, True)}
     if fast_check:
         forms = {f"{name}_{fast}".removeprefix("default_"):
-                 [*ov, *(f"++ai.training.task.solver.{option}={option in on}" for option in FAST_FORMS["fused_ls"])]
+                 [*ov, f"++ai.training.task.solver.fused_solve={on}"]
                  for name, ov in forms.items() for fast, on in FAST_FORMS.items() if fast in chosen}
     return forms
 
@@ -207,8 +206,7 @@ def ceiling(num_envs: int, steps: int, reps: int, forms: dict[str, list[str]], b
         return out
     best = max(rates, key=rates.get)
     out.update(best_form=best, best_form_overrides=forms[best], ours_env_steps_per_s=rates[best],
-               unroll_substeps=envs_by_form[best].unroll_substeps, fused_solve=envs_by_form[best].fused_solve,
-               unroll_linesearch=envs_by_form[best].unroll_linesearch)
+               unroll_substeps=envs_by_form[best].unroll_substeps, fused_solve=envs_by_form[best].fused_solve)
     out["ours_acting_env_steps_per_s"] = acting_rate(envs_by_form[best], num_envs, steps, reps)
     if not brax_env:
         return out
@@ -526,10 +524,10 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--envs", type=int, default=0, help="envs for the ant runs (0 = 2048)")
     parser.add_argument("--unroll-check", action="store_true", help="time the substep loop rolled and unrolled")
     parser.add_argument("--fast-check", action="store_true",
-                        help="time stock MJX, the fused SPD solves, the unrolled line search and both "
-                             "(solver.fused_solve / unroll_linesearch); our runs take the fastest")
+                        help="time stock MJX and the fused SPD solves (solver.fused_solve); our runs take "
+                             "the fastest")
     parser.add_argument("--fast-forms", default="",
-                        help="with --fast-check, the comma list of forms to time (of stock,fused,ls,fused_ls; "
+                        help="with --fast-check, the comma list of forms to time (of stock,fused; "
                              "all when empty); the first is the physics reference")
     parser.add_argument("--task-log-interval", type=int, default=20)
     parser.add_argument("--equivalence-only", action="store_true",

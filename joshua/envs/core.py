@@ -12,7 +12,7 @@ every episode restarts from the env's first start state, as Brax's AutoResetWrap
 
 Performance levers MJX's guide names are config, not code: `solver` (iterations, ls_iterations,
 solver, integrator, eulerdamp, cone, contact, contact_pairs, max_contact_points, max_geom_pairs,
-and our GPU-only `unroll_substeps`, `fused_solve` and `unroll_linesearch`),
+and our GPU-only `unroll_substeps` and `fused_solve`),
 `physics_substeps` and `control_dt` (timestep = control_dt / substeps).
 """
 
@@ -33,7 +33,7 @@ from mujoco import mjx
 
 from joshua.config.compile import closest
 from joshua.config.errors import ConfigError
-from joshua.envs import fast_mjx
+from joshua.envs import mjx_private
 from joshua.envs import terms as term_registry
 from joshua.envs.context import StepView, TaskContext
 from joshua.envs.tasks import get_task
@@ -54,6 +54,10 @@ CONES = {"pyramidal": mujoco.mjtCone.mjCONE_PYRAMIDAL, "elliptic": mujoco.mjtCon
 SOLVER_KEYS = ("solver", "iterations", "ls_iterations", "integrator", "eulerdamp", "cone", "impratio",
                "contact", "contact_pairs", "max_contact_points", "max_geom_pairs")
 AUTO_RESETS = ("fresh", "cached")
+# Our GPU-only solver options that no longer exist: what each did.
+REMOVED_SOLVER_OPTIONS = {
+    "unroll_linesearch": "it unrolled the Newton line search; MJX's own loop (the default) is now the only form",
+}
 # A joint or root speed (rad/s, m/s) no robot here reaches: beyond it the integrator has blown up.
 DIVERGED_SPEED = 1.0e3
 
@@ -69,10 +73,10 @@ def gpu_option(solver: dict[str, Any], name: str, default: Any) -> bool:
     """Takes (pops) one of our GPU-only options out of `task.solver` (they are not MuJoCo options):
     true, false or "auto" (on GPU only). `unroll_substeps` unrolls the physics substep loop in the
     compiled step: measured on the ant, +7 % env-steps/s on an H100 but −30 % on
-    2 CPU cores, where it also compiles ~1.7× longer. `fused_solve` does MJX's small SPD solves in one kernel each, and
-    `unroll_linesearch` unrolls the Newton line search (joshua/envs/fast_mjx.py); on a CPU the fused
-    kernel would run in Pallas's interpreter. `fused_solve` stepped the ant 19 % faster on an H100 and
-    the ant task turns it on (`auto`); elsewhere both stay off until a GPU times them there."""
+    2 CPU cores, where it also compiles ~1.7× longer. `fused_solve` does MJX's small SPD solves in one
+    kernel each (joshua/envs/fast_mjx.py); on a CPU the kernel would run in Pallas's interpreter. It
+    stepped the ant 19 % faster on an H100 and the ant task turns it on (`auto`); elsewhere it stays
+    off until a GPU times it there."""
     value = solver.pop(name, default)
     if value == "auto":
         return jax.default_backend() == "gpu"
@@ -168,9 +172,13 @@ class MjxEnv:
         solver = dict(self.spec.default_solver or {})
         solver.update(_struct(task, "solver"))
         self.unroll_substeps = gpu_option(solver, "unroll_substeps", "auto")
-        # off unless the task turns them on (the ant: fused_solve auto; joshua/envs/fast_mjx.py)
-        self.fused_solve = gpu_option(solver, "fused_solve", False)
-        self.unroll_linesearch = gpu_option(solver, "unroll_linesearch", False)
+        for name, why in REMOVED_SOLVER_OPTIONS.items():
+            if name in solver:
+                raise ConfigError(f"ai.training.task.solver.{name}: the setting was removed; {why}. "
+                                  "Delete it from the config.")
+        # off unless the task turns it on (the ant: auto), and only where the installed MJX is the
+        # one the patch was written for (joshua/envs/mjx_private.py warns once otherwise)
+        self.fused_solve = gpu_option(solver, "fused_solve", False) and mjx_private.fused_solve_available()
         self.substeps = int(task.physics_substeps or 1)
         control_dt = float(task.control_dt or 0.0)
         timestep = control_dt / self.substeps if control_dt else None
@@ -266,7 +274,7 @@ class MjxEnv:
         data0 = state.data
         ctrl = ctx.action_to_ctrl(action, data0.qpos[ctx.joint_qpos])
         data = data0.replace(ctrl=ctrl.astype(data0.ctrl.dtype))
-        with fast_mjx.patched(self.fused_solve, self.unroll_linesearch):  # at trace time: this step only
+        with mjx_private.fused_solves(self.fused_solve):  # at trace time: this step only
             data = jax.lax.fori_loop(0, self.substeps, lambda _, d: mjx.step(model, d), data,
                                      unroll=self.unroll_substeps)
         info = {**state.info, "step": state.info["step"] + 1, "last_action": action}

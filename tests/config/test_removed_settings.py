@@ -1,6 +1,6 @@
 """Settings that were removed fail with a ConfigError that names them and says what they did and
 what replaced them, from every way an old config reaches us: a Hydra override or YAML, a saved
-system_config.pbtxt."""
+system_config.pbtxt, a task's solver block."""
 
 from __future__ import annotations
 
@@ -39,3 +39,12 @@ def test_an_old_config_setting_a_removed_field_names_it(field, kept):
     with pytest.raises(ConfigError, match=rf"ai\.training\.ppo\.{field}: the setting '{field}' was removed"):
         compose_system_config("train", ["task=reach", f"+backend.{field}=false"])
 
+
+def test_the_removed_solver_option_names_itself():
+    from joshua.envs import make_env
+
+    task = compose_system_config("train", ["task=reach", "++ai.training.task.solver.unroll_linesearch=true"]
+                                 ).ai.training.task
+    with pytest.raises(ConfigError, match=r"task\.solver\.unroll_linesearch: the setting was removed; it unrolled "
+                                          r"the Newton line search"):
+        make_env(task)

@@ -10,6 +10,7 @@ import jax.numpy as jnp
 from mujoco import mjx
 
 from joshua.envs.context import TaskContext
+from joshua.envs.mjx_private import jax_data
 from joshua.envs.terms.registry import register
 
 
@@ -68,7 +69,7 @@ def contact_forces(
 ) -> jax.Array:
     """External (contact) wrench on every body but the world, clipped (Gym's ant cfrc_ext).
     Needs the full forward pass at reset (the env core does it when this term is used)."""
-    return jnp.clip(data._impl.cfrc_ext[1:], low, high).ravel()
+    return jnp.clip(jax_data(data).cfrc_ext[1:], low, high).ravel()
 
 
 @register("observations")

@@ -6,6 +6,7 @@ import jax
 import jax.numpy as jnp
 
 from joshua.envs.context import StepView, TaskContext
+from joshua.envs.mjx_private import jax_data
 from joshua.envs.terms.registry import register
 
 
@@ -67,7 +68,7 @@ def contact_penalty(ctx: TaskContext, step: StepView, pairs: tuple[str, ...] = (
     if missing:
         raise ValueError(f"contact_penalty: the MJCF has no contact pair {missing}")
     geoms = {(int(ctx.mj_model.pair_geom1[i]), int(ctx.mj_model.pair_geom2[i])) for i in ids}
-    contact = step.data._impl.contact
+    contact = jax_data(step.data).contact
     if contact.dist.shape[0] == 0:
         return jnp.zeros(())
     g1, g2 = np.array([g[0] for g in geoms]), np.array([g[1] for g in geoms])

@@ -10,6 +10,7 @@ import jax.numpy as jnp
 from mujoco import mjx
 
 from joshua.envs.context import StepView, TaskContext
+from joshua.envs.mjx_private import jax_data
 from joshua.envs.terms.registry import register
 
 
@@ -50,7 +51,7 @@ def self_collision(ctx: TaskContext, step: StepView, min_dist: float = 0.0) -> j
     robot_bodies = set(ctx.params.get("robot_bodies", []))
     for g in range(ctx.mj_model.ngeom):
         robot[g] = int(ctx.mj_model.geom_bodyid[g]) in robot_bodies
-    contact = step.data._impl.contact
+    contact = jax_data(step.data).contact
     if contact.dist.shape[0] == 0:
         return jnp.zeros((), dtype=bool)
     both = jnp.asarray(robot)[contact.geom1] & jnp.asarray(robot)[contact.geom2]
