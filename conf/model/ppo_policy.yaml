@@ -1,5 +1,6 @@
 # @package ai.model
-# PPO_POLICY: a policy trained by train.py (MJX PPO), run as a JOSHUA model (numpy forward pass).
+# PPO_POLICY: a policy trained by train.py (MJX PPO), run as a JOSHUA model (training's network,
+# jitted with JAX on `device`).
 #   python infer.py model=ppo_policy ai.model.checkpoint=outputs/train_reach/<run> robot.sim.target_period_s=4
 # The reach policy observes the goal: the sim robot publishes its marker on /target_position
 # (robot.sim.target_topic), and this input fills Observation.extras["target_position"].

@@ -7,7 +7,7 @@ libraries only inside methods, so `import joshua.models` stays cheap.
 from joshua.models.act import ACTModel  # registers ACT (LeRobot); torch/lerobot load on first use
 from joshua.models.base import ModelBase, ModelConfig
 from joshua.models.observation import Observation
-from joshua.models.ppo_policy import PPOPolicyModel  # registers PPO_POLICY (numpy inference)
+from joshua.models.ppo_policy import PPOPolicyModel  # registers PPO_POLICY; JAX loads on first use
 from joshua.models.random_noise import RandomNoiseModel
 from joshua.models.registry import ModelRegistry, ModelType, build_model
 from joshua.models.smolvla import SmolVLAModel  # registers SMOL_VLA; torch/lerobot load on first use

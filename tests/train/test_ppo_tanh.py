@@ -1,5 +1,5 @@
-"""Brax's tanh-normal policy (`policy_distribution: tanh_normal`): the network, its entropy with the
-tanh correction, and the JAX-free forward pass that deploys it (PPO_POLICY)."""
+"""Brax's tanh-normal policy (`policy_distribution: tanh_normal`): the network and its entropy with
+the tanh correction (tests/models/test_ppo_deploy.py deploys it as PPO_POLICY)."""
 
 from __future__ import annotations
 
@@ -10,7 +10,6 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from joshua.models.ppo_policy import NumpyActorCritic
 from joshua.train.ppo.loss import ppo_loss
 from joshua.train.ppo.networks import ActorCritic, env_action, gaussian_entropy, gaussian_log_prob
 
@@ -31,16 +30,6 @@ def test_std_is_per_state_and_starts_at_softplus_zero(tanh_net):
     np.testing.assert_allclose(np.exp(np.asarray(log_std)), math.log(2) + 0.001, atol=0.02)
     assert float(jnp.std(log_std[:, 0])) > 0  # it depends on the state
     assert float(jnp.abs(env_action(jnp.asarray([-30.0, 0.5, 30.0]), True)).max()) <= 1.0
-
-
-def test_numpy_forward_matches_flax(tanh_net):
-    net, params = tanh_net
-    obs = np.asarray(jax.random.normal(jax.random.PRNGKey(2), (8, 5)))
-    numpy_net = NumpyActorCritic(jax.device_get(params), {"hidden_sizes": [16, 16], "activation": "swish",
-                                                          "policy_distribution": "tanh_normal"})
-    assert numpy_net.squash
-    for ours, ref in zip(numpy_net(obs), net.apply(params, jnp.asarray(obs)), strict=True):
-        np.testing.assert_allclose(ours, np.asarray(ref), rtol=1e-4, atol=1e-5)
 
 
 def test_entropy_counts_the_tanh_and_pulls_saturated_means_back(tanh_net):
