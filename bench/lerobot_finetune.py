@@ -235,7 +235,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         if getattr(args, key) is None:
             setattr(args, key, value)
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s: %(message)s")
-    from joshua.models.tiny_smolvla import make_checkpoint
+    from joshua.tools.tiny_smolvla import make_checkpoint
 
     workdir = args.workdir or Path(tempfile.mkdtemp(prefix="lerobot_ft_bench_"))
     image_hw = tuple(int(v) for v in args.image_hw.lower().split("x"))

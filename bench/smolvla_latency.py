@@ -3,7 +3,7 @@
 
 Builds the full-size architecture locally (SmolVLM2-500M backbone config written from its public
 values, 16 VLM layers, chunk 50, 10 flow-matching steps, 2 cameras, random weights; see
-joshua/models/tiny_smolvla.py), saves it as lerobot-train would, and then, from that one checkpoint:
+joshua/tools/tiny_smolvla.py), saves it as lerobot-train would, and then, from that one checkpoint:
 
 - stock: `SmolVLAPolicy.from_pretrained` + `make_pre_post_processors`, each cycle
   `prepare_observation_for_inference` → preprocessor → `predict_action_chunk` → postprocessor
@@ -337,7 +337,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
 
     import torch
 
-    from joshua.models.tiny_smolvla import make_checkpoint
+    from joshua.tools.tiny_smolvla import make_checkpoint
 
     image_hw = tuple(int(v) for v in args.image_hw.lower().split("x"))
     workdir = args.workdir or Path(tempfile.mkdtemp(prefix="smolvla_bench_"))

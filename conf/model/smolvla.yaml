@@ -2,7 +2,7 @@
 # SmolVLA (LeRobot's vision-language-action policy): cameras + joint state + task text → action chunks.
 # Run: python infer.py model=smolvla ai.model.checkpoint=<pretrained_model dir>   (docs/smolvla.md)
 # The checkpoint is a local folder (lerobot-train's .../checkpoints/last/pretrained_model, or one from
-# `python -m joshua.models.tiny_smolvla DIR`) or a hub id already in the local HF cache: nothing downloads.
+# `python -m joshua.tools.tiny_smolvla DIR`) or a hub id already in the local HF cache: nothing downloads.
 _target_: joshua.models.smolvla.SmolVLAModel
 type: SMOL_VLA
 checkpoint: lerobot/smolvla_base

@@ -85,7 +85,7 @@ def _build_hint(value: str, model_type: int) -> str:
         return ""
     path = Path(value)
     out = path.parent if path.name == PRETRAINED_MODEL_DIR else path
-    return (f"; build a tiny random-weight one with `python -m joshua.models.tiny_smolvla {out} "
+    return (f"; build a tiny random-weight one with `python -m joshua.tools.tiny_smolvla {out} "
             "--cameras camera1,camera2`, or point it at lerobot-train's checkpoints/last/pretrained_model")
 
 

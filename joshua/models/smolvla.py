@@ -66,7 +66,7 @@ def resolve_checkpoint(checkpoint: str) -> Path:
     raise FileNotFoundError(
         f"ai.model.checkpoint {name!r} not found; looked in: {'; '.join(looked)}. Nothing is downloaded at run "
         "time: give a local folder (lerobot-train's .../checkpoints/last/pretrained_model, or a test checkpoint "
-        "from `python -m joshua.models.tiny_smolvla DIR`), or fetch the hub id into the HF cache beforehand "
+        "from `python -m joshua.tools.tiny_smolvla DIR`), or fetch the hub id into the HF cache beforehand "
         f"on a machine with network (`hf download {name}`)."
     )
 

@@ -21,7 +21,7 @@ the tokenizer must carry `<|im_start|>`, `<end_of_utterance>`, `<|im_end|>`, `<u
 tokenizer_config.json names `fake_image_token` / `global_image_token` under `extra_special_tokens`;
 `preprocessor_config.json` may be `{}`; the text config's `pad_token_id` must be a valid id.
 
-Run `python -m joshua.models.tiny_smolvla OUT_DIR` to write a tiny checkpoint to OUT_DIR.
+Run `python -m joshua.tools.tiny_smolvla OUT_DIR` to write a tiny checkpoint to OUT_DIR.
 """
 
 from __future__ import annotations

@@ -82,7 +82,7 @@ def test_overrides_reach_map_entries_with_dots_in_the_key():
 
 
 @pytest.mark.parametrize(("preset", "message"), [
-    ("smolvla_tiny_dry", "python -m joshua.models.tiny_smolvla outputs/smolvla_tiny --cameras camera1,camera2"),
+    ("smolvla_tiny_dry", "python -m joshua.tools.tiny_smolvla outputs/smolvla_tiny --cameras camera1,camera2"),
     ("smolvla_gpu", "ai.model.checkpoint 'lerobot/smolvla_base'"),
 ])
 def test_missing_checkpoint_exits_2_before_the_sim(tmp_path, preset, message):

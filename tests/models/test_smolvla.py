@@ -18,7 +18,7 @@ from joshua.config import ConfigError, finalize, load_pbtxt
 from joshua.config.compose import compose_system_config
 from joshua.inference import run_dry
 from joshua.models import ModelConfig, ModelRegistry, ModelType, Observation, SmolVLAModel, build_model
-from joshua.models.tiny_smolvla import make_checkpoint
+from joshua.tools.tiny_smolvla import make_checkpoint
 
 pytestmark = pytest.mark.usefixtures("no_network")  # tests/conftest.py: any hub access fails the test
 CAMERAS = ("camera1", "camera2")

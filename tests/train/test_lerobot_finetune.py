@@ -1,5 +1,5 @@
 """backend=lerobot end to end on the CPU, offline: a LeRobot v3 dataset recorded here with our writer,
-the tiny SmolVLA (joshua.models.tiny_smolvla) fine-tuned on it through train.py's config path, MLflow
+the tiny SmolVLA (joshua.tools.tiny_smolvla) fine-tuned on it through train.py's config path, MLflow
 (sqlite) holding the run, resume, the checkpoint driving the sim robot through the ROS 2 node, and
 the errors a wrong dataset or a mismatched checkpoint give."""
 
@@ -21,7 +21,7 @@ from joshua.config import ConfigError
 from joshua.config.compose import compose_system_config
 from joshua.data.episodes import CameraSpec, DatasetSchema, Frame
 from joshua.data.writers import make_writer
-from joshua.models.tiny_smolvla import make_checkpoint
+from joshua.tools.tiny_smolvla import make_checkpoint
 from joshua.proto import joshua_pb2
 from joshua.train.trainer import run_training
 from tests.conftest import REPO_ROOT
