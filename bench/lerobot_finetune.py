@@ -3,7 +3,7 @@
 
 Records a synthetic LeRobot v3 dataset with our LeRobot writer (what record.py writes: two
 cameras, 7-dim state and action, AV1 video), builds a SmolVLA checkpoint offline
-(joshua.models.tiny_smolvla: the full-size SmolVLM2-500M architecture with random weights, or the
+(joshua.tools.tiny_smolvla: the full-size SmolVLM2-500M architecture with random weights, or the
 tiny one), then trains the same policy config on the same dataset with the same batch size, steps,
 workers and seed twice:
 
