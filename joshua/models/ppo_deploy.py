@@ -11,15 +11,20 @@ zero observation), so the first control cycle does not pay for a compile.
 
 from __future__ import annotations
 
+import os
 from functools import partial
 from pathlib import Path
 from typing import Any
 
-import jax
-import jax.numpy as jnp
-import numpy as np
+# A deployed policy is a few kilobytes of weights: on a robot computer with a GPU, JAX must not take
+# most of its memory up front (its default), which the camera pipeline or a VLA beside it needs.
+os.environ.setdefault("XLA_PYTHON_CLIENT_PREALLOCATE", "false")
 
-from joshua.train import checkpoint as ckpt
+import jax  # noqa: E402 - after the allocator setting
+import jax.numpy as jnp  # noqa: E402
+import numpy as np  # noqa: E402
+
+from joshua.train import checkpoint as ckpt  # noqa: E402
 from joshua.train.ppo.networks import CLEANRL_OBS_CLIP, ActorCritic, Normalizer, env_action, observation_clip
 
 
