@@ -48,11 +48,27 @@ def run_training(config: joshua_pb2.SystemConfig) -> TrainResult:
             raise ConfigError(
                 f"ai.training.backend {backend!r} is not supported here; allowed: {', '.join(BACKENDS)}"
             )
-        if backend == "lerobot":
-            from joshua.train.lerobot_finetune import train_lerobot  # torch + LeRobot only when asked for
+        try:
+            if backend == "lerobot":
+                from joshua.train.lerobot_finetune import train_lerobot  # torch + LeRobot only when asked for
 
-            return train_lerobot(config, tracker)
-        return train_mjx(config, tracker)
+                return train_lerobot(config, tracker)
+            return train_mjx(config, tracker)
+        except Exception as err:
+            if interrupted(err):   # Ctrl-C inside a library that wrapped it (JAX's pytree __eq__ does)
+                raise KeyboardInterrupt from err
+            raise
+
+
+def interrupted(err: BaseException) -> bool:
+    """Whether a KeyboardInterrupt is in `err`'s chain of causes."""
+    seen = set()
+    while err is not None and id(err) not in seen:
+        if isinstance(err, KeyboardInterrupt):
+            return True
+        seen.add(id(err))
+        err = err.__cause__ or err.__context__
+    return False
 
 
 def ppo_settings(ppo: joshua_pb2.PPOConfig):

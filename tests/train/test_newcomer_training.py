@@ -113,3 +113,18 @@ def test_ctrl_c_is_one_line_and_a_killed_run_and_the_compile_is_kept(tmp_path):
     (run,) = client.search_runs([client.get_experiment_by_name("reach").experiment_id])
     assert run.info.status == "KILLED"
     assert any(p.name.startswith("jit_update") for p in cache.iterdir()), list(cache.iterdir())
+
+
+def test_ctrl_c_wrapped_by_a_library_still_counts_as_ctrl_c():
+    """JAX turns a KeyboardInterrupt that lands in a pytree's __eq__ into a ValueError caused by it;
+    run_training re-raises it as the Ctrl-C it was (exit 130, the run KILLED), not a failure."""
+    from joshua.train.trainer import interrupted
+
+    try:
+        try:
+            raise KeyboardInterrupt
+        except KeyboardInterrupt as ctrl_c:
+            raise ValueError("Exception raised while checking equality of metadata fields") from ctrl_c
+    except ValueError as wrapped:
+        assert interrupted(wrapped)
+    assert not interrupted(ValueError("a real failure"))
