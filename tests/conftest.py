@@ -2,9 +2,12 @@
 
 from __future__ import annotations
 
+import atexit
 import os
 import random
+import shutil
 import socket
+import tempfile
 from pathlib import Path
 
 import pytest
@@ -21,6 +24,11 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 os.environ.setdefault("ROS_DOMAIN_ID", str(random.Random(os.getpid()).randint(1, 100)))
 os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
 os.environ.setdefault("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp")
+# One JAX compilation cache for the whole session, the train.py subprocesses included: tests that
+# build the same env and update (the tiny reach and pick_place runs) compile it once, not per test.
+if "JOSHUA_JAX_CACHE" not in os.environ:
+    os.environ["JOSHUA_JAX_CACHE"] = tempfile.mkdtemp(prefix="joshua_test_jax_cache_")
+    atexit.register(shutil.rmtree, os.environ["JOSHUA_JAX_CACHE"], True)
 # the transport the product's processes use (tests also create their own participants, first)
 transport.configure()
 

@@ -78,6 +78,7 @@ def record(writer, lengths, spec):
     return frames
 
 
+@pytest.mark.slow
 def test_lerobot_session_uploads_and_the_remote_copy_loads(tmp_path, s3):
     from lerobot.datasets import LeRobotDataset
 

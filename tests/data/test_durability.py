@@ -51,6 +51,7 @@ def kill_after_saves(proc: subprocess.Popen, saves: int, extra_s: float) -> list
     return saved
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("fmt", ["LEROBOT", "PARQUET"])
 def test_sigkill_at_a_random_frame_loses_only_the_open_episode(tmp_path, fmt):
     from lerobot.datasets import LeRobotDataset
@@ -97,6 +98,7 @@ def _stock_load(root, expect_episodes: int, lengths: list[int], spec):
     return ds
 
 
+@pytest.mark.slow
 def test_a_kill_at_any_step_of_a_lerobot_save_leaves_a_dataset_stock_lerobot_loads(tmp_path, monkeypatch):
     """The dataset is copied at every step of publishing a save (what a SIGKILL there leaves, and what
     a copy taken right then holds): stock LeRobot loads each copy with exactly the committed episodes,
@@ -202,6 +204,7 @@ def test_write_failure_at_the_episode_boundary_keeps_earlier_episodes(tmp_path):
     assert [e.index for e in read_episodes(root, joshua_pb2.DataStoreConfig.JSONL)] == [0]
 
 
+@pytest.mark.slow
 def test_lerobot_save_failure_rolls_back_and_earlier_episodes_load(tmp_path):
     from lerobot.datasets import LeRobotDataset
 

@@ -57,12 +57,14 @@ def stock_loads(root: Path, episodes: int) -> None:
     np.testing.assert_allclose(ds[len(ds) - 1]["observation.state"].numpy(), frame(episodes - 1, LENGTHS[episodes - 1] - 1, spec, True).state)
 
 
+@pytest.mark.slow
 def test_a_clean_dataset_verifies(recorded):
     result = cli("verify", str(recorded))
     assert result.returncode == 0, result.stdout + result.stderr
     assert "lerobot dataset, 2 complete episode(s); verify: clean" in result.stdout
 
 
+@pytest.mark.slow
 def test_zero_byte_stats_json_is_rebuilt_from_the_episode_statistics(recorded, tmp_path):
     root = copy_of(recorded, tmp_path)
     good = json.loads((root / "meta/stats.json").read_text())
@@ -79,6 +81,7 @@ def test_zero_byte_stats_json_is_rebuilt_from_the_episode_statistics(recorded, t
     stock_loads(root, 2)
 
 
+@pytest.mark.slow
 def test_info_counting_an_episode_without_metadata_is_lowered(recorded, tmp_path):
     from lerobot.datasets import LeRobotDataset
 
@@ -97,6 +100,7 @@ def test_info_counting_an_episode_without_metadata_is_lowered(recorded, tmp_path
     stock_loads(root, 1)
 
 
+@pytest.mark.slow
 def test_a_footer_less_parquet_file_is_removed(recorded, tmp_path):
     root = copy_of(recorded, tmp_path)
     partial = root / "data/chunk-000/file-002.parquet"

@@ -78,6 +78,7 @@ def _steps(fused: bool, steps: int = 5) -> tuple[np.ndarray, np.ndarray]:
     return np.asarray(d.qpos), np.asarray(d.qvel)
 
 
+@pytest.mark.slow
 def test_fused_and_stock_solvers_give_the_same_next_state(monkeypatch):
     calls = []
     monkeypatch.setattr(fast_mjx, "spd_solve", lambda a, b: calls.append(a.shape) or spd_solve(a, b))
@@ -88,6 +89,7 @@ def test_fused_and_stock_solvers_give_the_same_next_state(monkeypatch):
         np.testing.assert_allclose(a, b, rtol=1e-4, atol=1e-5)
 
 
+@pytest.mark.slow
 def test_another_mjx_version_falls_back_to_stock_with_one_warning(monkeypatch, caplog):
     monkeypatch.setattr(mjx_private, "installed_mjx", lambda: "3.18.0")
     mjx_private.fused_solve_available.cache_clear()

@@ -96,6 +96,7 @@ def test_backend_isaac_task_ant_is_the_isaac_port_and_mjx_ant_is_unchanged():
     assert _task(["backend=isaac", "task=trileg"]) == _task(["task=trileg"])
 
 
+@pytest.mark.slow
 def test_observation_terms_hand_computed(ant):
     ctx = ant.ctx
     v_world = np.array([0.5, -0.2, 0.1])
@@ -238,6 +239,7 @@ def _bang_bang(env, record, envs: int = 16, steps: int = 300):
     return jax.jit(lambda s: jax.lax.scan(step, s, jax.random.split(jax.random.PRNGKey(1), steps))[1])(state)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", ["ant", "trileg"])
 def test_saturated_torques_stay_bounded(name, request):
     """Bang-bang actions at the effort limit, 300 steps: with Euler and the Isaac ant's joints both
@@ -246,6 +248,7 @@ def test_saturated_torques_stay_bounded(name, request):
     assert np.isfinite(peak).all() and float(peak.max()) < 500.0, float(peak.max())
 
 
+@pytest.mark.slow
 def test_a_blown_up_env_ends_its_episode_unrewarded():
     """Euler on the Isaac ant's joints blows up under saturated torques (the test above): the env
     core ends those episodes, zeroes their step reward and counts them, so returns stay sane."""

@@ -82,6 +82,7 @@ def test_scripted_pick_and_place_in_mujoco(arm_model, case):
     assert dist[-hold:].max() < pick_place.SUCCESS_THRESHOLD   # placed and held for the last 0.5 s
 
 
+@pytest.mark.slow
 def test_scripted_pick_and_place_in_mjx(pp_env):
     """The same expert drives the MJX env through its action interface (arm steps relative to the
     measured joints, gripper absolute): the env's own success metric says placed."""

@@ -79,6 +79,7 @@ def shipped_env():
     return (env, *env_observations(env, 8, 0))
 
 
+@pytest.mark.slow
 def test_the_shipped_pick_place_policy_acts_as_training_evaluates_it(shipped_env):
     env = shipped_env[0]
     model = build_model(joshua_pb2.ModelConfig(type=joshua_pb2.PPO_POLICY, checkpoint=str(SHIPPED), action_dim=7))

@@ -266,6 +266,7 @@ def test_bench_runs_on_the_cpu(tmp_path):
     assert (tmp_path / "out" / "smolvla_bench.md").read_text().count("|") > 10
 
 
+@pytest.mark.slow
 @pytest.mark.ros
 def test_infer_end_to_end_against_the_simulated_robot(checkpoint):
     """infer.py's path: the ROS 2 node + the MuJoCo sim robot (cameras, joint states), tiny model, CPU."""

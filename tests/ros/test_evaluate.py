@@ -57,6 +57,7 @@ def check_evaluation(out: Path, store: Path, episodes: int) -> dict:
     return summary
 
 
+@pytest.mark.slow
 def test_random_noise_is_evaluated_through_the_node(tmp_path):
     out, store = tmp_path / "eval", tmp_path / "mlflow.db"
     run("eval.py", "model=random_noise", "ai.evaluation.episodes=2", "ai.evaluation.videos=1",
@@ -82,6 +83,7 @@ def expert_demos(tmp_path_factory) -> Path:
     return root
 
 
+@pytest.mark.slow
 def test_expert_demos_succeed_and_load_with_stock_lerobot(expert_demos):
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
@@ -146,6 +148,7 @@ def test_end_effector_teleop_moves_the_gripper_the_commanded_step():
         rclpy.shutdown()
 
 
+@pytest.mark.slow
 def test_the_shipped_pick_place_policy_succeeds_through_the_node(tmp_path):
     """The MJX-trained policy (docs/results/pick_place_policy) deployed as PPO_POLICY: box pose and
     goal as observation extras, arm commands relative to the measured joints, through the guard."""

@@ -35,6 +35,7 @@ def frames_in(path: Path) -> int:
         return sum(1 for _ in container.decode(video=0))
 
 
+@pytest.mark.slow
 def test_video_starts_at_the_first_command_and_goal_distance_is_sampled(graph, tmp_path):
     from std_msgs.msg import Float64MultiArray
 

@@ -23,7 +23,7 @@ TINY = ["task=reach", "backend.num_envs=4", "backend.num_steps=8", "backend.tota
 def train(args: list[str], cwd: Path) -> subprocess.CompletedProcess:
     result = subprocess.run(
         [sys.executable, str(REPO_ROOT / "train.py"), *args], cwd=cwd, capture_output=True, text=True,
-        timeout=900, env={**os.environ, "PYTHONPATH": str(REPO_ROOT), "JOSHUA_JAX_CACHE": str(cwd / "jax_cache")},
+        timeout=900, env={**os.environ, "PYTHONPATH": str(REPO_ROOT)},   # the session's JAX cache (tests/conftest.py)
     )
     assert result.returncode == 0, result.stdout[-3000:] + result.stderr[-5000:]
     return result

@@ -146,6 +146,7 @@ def test_parallel_joblib_sweep_logs_to_the_server(mlflow_server, tmp_path):
     assert {c.data.params["ai.training.seed"] for c in children} == {"3", "4"}
 
 
+@pytest.mark.slow
 def test_failed_job_is_marked_failed_with_the_error(tmp_path):
     uri = f"sqlite:///{tmp_path / 'mlflow.db'}"
     result = train([*TINY, "ai.training.task.rewards.0.name=no_such_reward", f"tracking.uri={uri}",

@@ -53,6 +53,7 @@ def test_out_of_range_training_settings_exit_2_naming_the_field(tmp_path, overri
     assert not (tmp_path / "run" / "checkpoints").exists()
 
 
+@pytest.mark.slow
 def test_zero_is_a_value_and_unset_is_the_default(tmp_path):
     """gamma=0 is said and kept (it used to become 0.99); the written pbtxt holds every value used."""
     from joshua.config import load_pbtxt

@@ -62,6 +62,7 @@ def test_vtrace_advantage_is_braxs_and_the_targets_are_shared():
         PPOSettings(advantage_form="vtrac")
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("form", ["vtrace", "gae"])
 def test_segment_loss_is_braxs_ppo_loss(form):
     net = ActorCritic(ACT, HIDDEN, "swish", distribution="tanh_normal", weight_init="lecun_uniform")

@@ -74,6 +74,7 @@ def test_gaussian_and_advantage_normalisation():
     assert float(adv.mean()) == pytest.approx(0.0, abs=1e-6) and float(adv.std()) == pytest.approx(1.0, rel=1e-4)
 
 
+@pytest.mark.slow
 def test_ppo_loss_at_old_policy_is_minus_advantage_mean_and_has_gradients():
     net = ActorCritic(3, (16, 16))
     params = net.init(jax.random.PRNGKey(0), jnp.zeros((1, 5)))

@@ -48,6 +48,7 @@ def test_segments_keep_each_env_in_time_order_with_the_obs_after_them():
                                           for env in range(envs)])
 
 
+@pytest.mark.slow
 def test_segment_loss_equals_the_cleanrl_loss_on_per_segment_gae():
     segments, length, obs_size, gamma, lam = 6, 4, 5, 0.97, 0.95
     net = ActorCritic(2, (16, 16))
@@ -99,6 +100,7 @@ def params_after_two_updates(env, cfg: PPOSettings, seed: int = 0):
     return jax.device_get(ts.params)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("distribution", ["gaussian", "tanh_normal"])
 def test_one_segment_per_unroll_gives_the_cleanrl_update(reach_env, distribution):
     """One minibatch, one epoch, no obs normalisation: recomputing GAE with the params that collected
@@ -119,6 +121,7 @@ def test_bad_segment_lengths_name_the_field():
         PPOSettings(num_steps=8, segment_length=4, norm_adv_batch=True)
 
 
+@pytest.mark.slow
 def test_seeds_in_one_vmapped_update_are_the_separate_runs(reach_env):
     """`make_update(seeds=2)`: two seeds' runs stacked in one update land where each seed's own run
     does (a batched run for curve statistics must not change what a run learns)."""
