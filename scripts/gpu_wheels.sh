@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Build the wheel folders the GPU benches carry to the device machine (its image has Python 3.12,
 # torch and jax with CUDA, but not mujoco / brax / hydra / lerobot): `.whl_mjx/` for the MJX and
-# PPO benches, `.whl_vla/` for SmolVLA and LeRobot fine-tuning. Both are git-ignored; run this
+# PPO benches, `.whl_vla/` for SmolVLA and LeRobot fine-tuning, `.whl_act/` for imitation training. All are git-ignored; run this
 # once per checkout (pip's cache makes it quick). The device call installs them with
 #   pip install --no-index --no-deps --target /tmp/site .whl_mjx/*.whl
 set -euo pipefail
@@ -26,4 +26,7 @@ download .whl_vla lerobot==0.6.1 draccus==0.11.6 mergedeep==1.3.4 toml==0.10.2 t
   gymnasium==1.4.0 farama-notifications==0.0.6 num2words==0.5.14 transformers==5.5.4 tokenizers==0.22.2 \
   protobuf==7.37.0
 download .whl_ft av==15.1.0 datasets==4.8.5 dill==0.4.1 jsonlines==4.0.0 multiprocess==0.70.19 termcolor==3.3.0
-du -sh .whl_mjx .whl_vla .whl_ft
+# .whl_act: what ACT / diffusion training needs beside the recorded demos, under the 64 MiB a call
+# carries: .whl_vla + .whl_ft without transformers and tokenizers (the GPU image has its own).
+rm -rf .whl_act && mkdir .whl_act && cp .whl_vla/*.whl .whl_ft/*.whl .whl_act/ && rm .whl_act/transformers-* .whl_act/tokenizers-*
+du -sh .whl_mjx .whl_vla .whl_ft .whl_act
