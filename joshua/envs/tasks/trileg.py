@@ -3,8 +3,9 @@ terms, torques and timing, so both robots train under the same rewards and PPO s
 
 Its joints carry the armature of small geared motors (0.1; damping 0.1 as the Isaac ant's), and it
 steps with the Isaac ant's RK4 settings. Armature 0.1 keeps Euler bounded under random saturated
-torques, but trained policies found its edge: on the GPU (2026-12-12, session 6) up to 6 % of
-Euler episode endings were blow-ups once the policy ran at 10+ m/s; isaac_ant on RK4 had none.
+torques, but trained policies find its edge: in 78 s GPU training runs on Euler, up to 6 % of
+episode endings were blow-ups once the policy ran at 10+ m/s, where isaac_ant on RK4 had none
+(docs/isaac_port.md).
 
 Start pose: torso at 0.5 m, hips 0, knees 45° (the shin 45° below the horizontal, as the ant's
 feet), so the feet start 2 cm above the ground and the robot settles onto its three feet.
