@@ -27,6 +27,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import lerobot_finetune as ft  # noqa: E402 - the shared timing of ours and stock
+import pick_place  # noqa: E402 - the shared results-file merge
 
 log = logging.getLogger("bench.imitation")
 RESULTS = Path("docs/results/imitation.json")
@@ -34,16 +35,12 @@ RESULTS = Path("docs/results/imitation.json")
 FROM_SCRATCH = {"pretrained_backbone_weights": None}
 
 
-def merge_results(path: Path, policy: str | None, update: dict[str, Any], top: dict[str, Any]) -> dict:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    current = json.loads(path.read_text()) if path.exists() else {"task": "pick_place", "policies": {}}
-    current.update(top)
-    if policy:
-        current.setdefault("policies", {}).setdefault(policy, {}).update(update)
-    tmp = path.with_suffix(".tmp")
-    tmp.write_text(json.dumps(current, indent=1, sort_keys=True) + "\n")
-    tmp.replace(path)
-    return current
+def merge_results(path: Path, policy: str, update: dict[str, Any]) -> dict:
+    """Merge one policy's figures into the results file (pick_place's atomic write)."""
+    current = json.loads(path.read_text()) if path.exists() else {}
+    policies = current.get("policies", {})
+    policies.setdefault(policy, {}).update(update)
+    return pick_place.merge_results(path, {"task": "pick_place", "policies": policies})
 
 
 def throughput_part(args: argparse.Namespace) -> None:
@@ -73,7 +70,7 @@ def closed_loop_part(args: argparse.Namespace) -> None:
     log.info("%s", " ".join(command))
     rc = subprocess.call(command, cwd=Path(__file__).resolve().parents[1])
     summary = json.loads((run_dir / "eval_summary.json").read_text())
-    training = json.loads((train / "train_summary.json").read_text()) if (train / "train_summary.json").exists() else {}
+    state = json.loads((train / "checkpoints" / "last" / "training_state" / "training_step.json").read_text())
     merge_results(Path(args.results), args.policy, {
         "closed_loop_success": summary["success_rate"],
         "closed_loop_ci95": summary["success_ci95"],
@@ -83,9 +80,11 @@ def closed_loop_part(args: argparse.Namespace) -> None:
         "time_to_success_s": summary.get("time_to_success_s_median"),
         "eval_device": f"cpu ({os.cpu_count()} cores): ROS 2 inference node + MuJoCo sim robot, real time",
         "eval_date": datetime.date.today().isoformat(),
-        **{k: training[k] for k in ("train_steps", "train_wall_s", "train_device", "train_date", "batch_size")
-           if k in training},
-    }, {})
+        "train_steps": state["step"],    # what LeRobot's checkpoint records
+        "batch_size": state["batch_size"],
+        **({"train_wall_s": args.train_wall_s} if args.train_wall_s else {}),
+        **({"train_device": args.train_device} if args.train_device else {}),
+    })
     if rc:
         raise SystemExit(rc)
 
@@ -110,6 +109,8 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--episodes", type=int, default=100)
     p.add_argument("--out", default="outputs/bench_imitation")
     p.add_argument("--results", default=str(RESULTS))
+    p.add_argument("--train-wall-s", type=float, default=0.0, help="the training run's wall time (its log's done: line)")
+    p.add_argument("--train-device", default="", help="where it trained, e.g. 'NVIDIA H100 80GB HBM3, 2026-12-18'")
     p.add_argument("override", nargs="*", help="extra eval.py overrides")
     p.set_defaults(func=closed_loop_part)
     args = parser.parse_args(argv)

@@ -22,12 +22,9 @@ def run_recording(config: joshua_pb2.SystemConfig) -> SessionStats:
     """DATA_COLLECTION entry: open the dataset, start the recorder node (+ sim, + teleop), run until stopped."""
     validate_data_store(config)
     if config.ai.data_store.teleop == "gamepad":   # no pad: say so before a dataset folder exists
-        from joshua.control.gamepad import Gamepad
+        from joshua.ros.teleop import open_gamepad
 
-        try:
-            Gamepad().close()
-        except RuntimeError as err:
-            raise ConfigError(f"ai.data_store.teleop: {err}") from err
+        open_gamepad().close()
     try:
         session = build_session(config)
         session.open(start=False)  # the node starts episode one once every input has arrived

@@ -1,6 +1,8 @@
-"""A gamepad as an end-effector velocity command, read through SDL (pygame's joystick module).
+"""A gamepad as an end-effector velocity command, read through SDL (pygame's game-controller and
+joystick modules).
 
-Layout (an Xbox-style pad as Linux's xpad/SDL report it; most USB and Bluetooth pads follow it):
+Layout (Xbox names; SDL's controller database maps every pad it knows onto them, and a pad it does
+not know is read in Linux's xpad joystick layout):
 
 | control | motion |
 | --- | --- |

@@ -16,6 +16,7 @@ image (non-video) cameras are returned unchanged.
 from __future__ import annotations
 
 import logging
+import math
 import os
 from concurrent.futures import ThreadPoolExecutor
 
@@ -87,23 +88,23 @@ class PreloadedDataset(torch.utils.data.Dataset):
 
 
 def decoded_bytes(meta, num_frames: int) -> int:
-    return num_frames * sum(int(torch.tensor(meta.features[key]["shape"]).prod()) for key in meta.video_keys)
+    return num_frames * sum(math.prod(meta.features[key]["shape"]) for key in meta.video_keys)
 
 
-def preload(dataset, workers: int | None = None):
+def preload(dataset):
     """`dataset` (a LeRobotDataset) decoded into memory as a PreloadedDataset, or unchanged (logged)
     where it cannot or should not be."""
     from lerobot.datasets.video_utils import decode_video_frames
 
     meta = dataset.meta
+    size = decoded_bytes(meta, dataset.num_frames)
     reason = None
     if meta.depth_keys:
         reason = "it has depth videos"
     elif set(meta.camera_keys) - set(meta.video_keys):
         reason = "it has image (non-video) cameras"
-    elif decoded_bytes(meta, dataset.num_frames) > MEMORY_SHARE * free_memory_bytes():
-        reason = (f"its decoded frames ({decoded_bytes(meta, dataset.num_frames) / 2**30:.1f} GiB) would take "
-                  f"over {MEMORY_SHARE:.0%} of the free memory")
+    elif size > MEMORY_SHARE * free_memory_bytes():
+        reason = f"its decoded frames ({size / 2**30:.1f} GiB) would take over {MEMORY_SHARE:.0%} of the free memory"
     if reason:
         log.info("dataset decoded per sample, not preloaded: %s", reason)
         return dataset
@@ -114,9 +115,8 @@ def preload(dataset, workers: int | None = None):
     hf = reader.hf_dataset
     names = [name for name in hf.column_names if name not in meta.video_keys]
     table = hf.with_format("torch", columns=names)[:]
-    columns = {name: table[name] for name in names}
-    columns = {name: (value if isinstance(value, torch.Tensor) else torch.stack(list(value)))
-               for name, value in columns.items()}
+    columns = {name: (table[name] if isinstance(table[name], torch.Tensor) else torch.stack(list(table[name])))
+               for name in names}
     index, episode_index = columns["index"], columns["episode_index"]
     timestamps = columns["timestamp"]
 
@@ -131,11 +131,11 @@ def preload(dataset, workers: int | None = None):
         ts = (timestamps[rows].double() + offset).tolist()
         return key, rows, decode_video_frames(path, ts, reader._tolerance_s, reader._video_backend, return_uint8=True)
 
-    height_width = {key: tuple(meta.features[key]["shape"]) for key in meta.video_keys}
     frames = {}
-    for key, (h, w, c) in height_width.items():
+    for key in meta.video_keys:
+        h, w, c = meta.features[key]["shape"]
         frames[key] = torch.empty((len(index), c, h, w), dtype=torch.uint8)
-    with ThreadPoolExecutor(max_workers=workers or min(16, os.cpu_count() or 1)) as pool:
+    with ThreadPoolExecutor(max_workers=min(16, os.cpu_count() or 1)) as pool:
         for key, rows, decoded in pool.map(decode, jobs):   # decoding releases the GIL
             frames[key][rows] = decoded.reshape(len(rows), *frames[key].shape[1:])
     for tensor in (*columns.values(), *frames.values()):

@@ -276,6 +276,17 @@ class EndEffectorTeleop(_Teleop):
         return True
 
 
+def open_gamepad():
+    """The first gamepad SDL sees; none (or no pygame) is a ConfigError naming the field and what to do."""
+    from joshua.config.errors import ConfigError
+    from joshua.control.gamepad import Gamepad
+
+    try:
+        return Gamepad()
+    except RuntimeError as err:
+        raise ConfigError(f"ai.data_store.teleop: {err}") from err
+
+
 class GamepadTeleop(EndEffectorTeleop):
     """The end-effector teleop driven by a gamepad (joshua/control/gamepad.py, read through SDL):
     stick deflection is gripper speed, A/B close/open, Start homes. Same IK and limits as the keys."""
@@ -285,9 +296,7 @@ class GamepadTeleop(EndEffectorTeleop):
 
     def __init__(self, config: joshua_pb2.SystemConfig, rate_hz: float = DEFAULT_RATE_HZ, pad=None,
                  max_speed: float = 0.15):
-        from joshua.control.gamepad import Gamepad
-
-        self.pad = pad if pad is not None else Gamepad()   # before the node: no pad, no node
+        self.pad = pad if pad is not None else open_gamepad()   # before the node: no pad, no node
         self.max_speed, self.dt = max_speed, 1.0 / rate_hz
         super().__init__(config, rate_hz)
 
@@ -328,12 +337,7 @@ def make_teleop(config: joshua_pb2.SystemConfig) -> _Teleop | None:
         log.info(teleop.help())
         return teleop
     if kind == "gamepad":
-        from joshua.config.errors import ConfigError
-
-        try:
-            teleop = GamepadTeleop(config, rate)
-        except RuntimeError as err:   # no pad, or no pygame: what to change, in one line
-            raise ConfigError(f"ai.data_store.teleop: {err}") from err
+        teleop = GamepadTeleop(config, rate)
         log.info(teleop.help())
         return teleop
     if kind == "expert":

@@ -186,9 +186,9 @@ def train_lerobot(config: joshua_pb2.SystemConfig, tracker) -> TrainResult:
     from lerobot.policies import make_policy
     from lerobot.utils.random_utils import set_seed
     from lerobot.utils.utils import cycle
+    from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 
     from joshua.data.preload import preload
-    from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 
     run_dir = Path(tc.output_dir or config.run.output_dir or "outputs/train_lerobot").resolve()
     run_dir.mkdir(parents=True, exist_ok=True)

@@ -21,8 +21,8 @@ from joshua.config import ConfigError
 from joshua.config.compose import compose_system_config
 from joshua.data.episodes import CameraSpec, DatasetSchema, Frame
 from joshua.data.writers import make_writer
-from joshua.tools.tiny_smolvla import make_checkpoint
 from joshua.proto import joshua_pb2
+from joshua.tools.tiny_smolvla import make_checkpoint
 from joshua.train.trainer import run_training
 from tests.conftest import REPO_ROOT
 
