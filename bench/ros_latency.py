@@ -11,7 +11,7 @@ the same plus two 224×224 rgb8 Images per cycle), one after the other, in the s
   topics with the same QoS, and on each JointState publishes a 7-value Float64MultiArray reply and
   a std_msgs/Header trace carrying the JointState's stamp. Its round trip is the floor that
   Python rclpy + Fast DDS on this machine allow, written the way a plain rclpy node is written.
-* **node** — `joshua.ros.inference_node.run_node` with RandomNoise, ON_MESSAGE trigger on
+* **node** — `joshua.inference.run_node` with RandomNoise, ON_MESSAGE trigger on
   /joint_states (cameras required inputs in the `cameras` payload), enable_control on,
   publish_trace on: the real node, in its own process, as `infer.py` runs it.
 
@@ -105,7 +105,7 @@ def node_config(rate: float, payload: str, trigger_depth: int = 0):
 def serve_node(rate: float, payload: str, stats_out: str | None, trigger_depth: int = 0) -> int:
     import logging
 
-    from joshua.ros.inference_node import run_node
+    from joshua.inference import run_node
 
     logging.basicConfig(level=logging.WARNING, format="%(name)s: %(message)s")
     stats = run_node(node_config(rate, payload, trigger_depth), publish_trace=True)

@@ -50,7 +50,7 @@ class CycleStats:
     chunk_actions_discarded: int = 0   # queued chunk actions replaced by a newer chunk / dropped on stale input
     input_latencies: list[float] = field(default_factory=list)  # trigger message stamp → action published
     fatal: str = ""                    # why the run failed (crashed inference thread); "" = it did not
-    # How the task went, where the sim says (joshua.ros.inference_node.task_metrics): goal distance
+    # How the task went, where the sim says (joshua.inference.task_metrics): goal distance
     # at the first command / the end / its minimum, and episodes judged on robot.sim.episode_topic.
     task: dict[str, float | int] = field(default_factory=dict)
 

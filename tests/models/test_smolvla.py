@@ -271,7 +271,7 @@ def test_bench_runs_on_the_cpu(tmp_path):
 def test_infer_end_to_end_against_the_simulated_robot(checkpoint):
     """infer.py's path: the ROS 2 node + the MuJoCo sim robot (cameras, joint states), tiny model, CPU."""
     pytest.importorskip("rclpy")
-    from joshua.ros.inference_node import run_node
+    from joshua.inference import run_node
 
     config = compose_system_config(
         "infer",

@@ -286,7 +286,7 @@ def test_model_exception_is_counted_and_the_node_keeps_running(run):
     node, h = run(config, ScriptedModel(script))
     assert wait_until(lambda: len(h.outputs) >= 5)
     assert node.stats.model_errors == 3
-    assert node._worker.is_alive()
+    assert node.scheduler.thread.is_alive()
 
 
 def test_chunk_queue_drains_one_action_per_tick(run):
@@ -295,8 +295,8 @@ def test_chunk_queue_drains_one_action_per_tick(run):
     model = ScriptedModel(lambda i, obs: {"actions": chunk[0], "action_chunk": chunk})
     node, h = run(config, model, stream=False)
     sent_at = []
-    send = node._send
-    node._send = lambda msg, action: (sent_at.append(time.monotonic()), send(msg, action))
+    send = node.commands.send
+    node.commands.send = lambda msg, action: (sent_at.append(time.monotonic()), send(msg, action))
     h.stream_joints(100)
     assert wait_until(lambda: len(h.outputs) >= 12)
     first = [m.data[0] for m in h.outputs[:10]]
@@ -374,7 +374,7 @@ def test_malformed_messages_are_rejected_and_do_not_crash(run):
     h.names = list(NAMES)
     count = len(h.outputs)
     assert wait_until(lambda: len(h.outputs) >= count + 3)  # still cycling
-    assert node._worker.is_alive()
+    assert node.scheduler.thread.is_alive()
 
 
 def test_enable_control_false_computes_but_publishes_nothing(run):

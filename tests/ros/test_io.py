@@ -263,6 +263,6 @@ def test_point_stamped_round_trips_and_rejects_nan():
 
 def test_every_input_type_the_config_allows_has_a_decoder():
     from joshua.config.validate import INPUT_MSG_TYPES
-    from joshua.ros.inference_node import _KINDS
+    from joshua.ros.inputs import INPUT_KINDS as _KINDS
 
     assert set(INPUT_MSG_TYPES) == set(_KINDS)

@@ -187,7 +187,7 @@ def test_malformed_model_outputs_are_counted_and_skipped_never_published(run):
     model = ScriptedModel(script)
     node, h = run(config, model)
     assert wait_until(lambda: len(h.outputs) >= 3, 10)
-    assert node._worker.is_alive() and model.calls > 2 * len(names)
+    assert node.scheduler.thread.is_alive() and model.calls > 2 * len(names)
     assert all(len(m.data) == len(JOINTS) and np.all(np.isfinite(m.data)) for m in h.outputs)
     assert node.stats.bad_outputs == 2 * len(names) and node.stats.model_errors == 0 and not node.stats.fatal
     assert any("actions shape (3, 3)" in r for r in node.stats.skip_reasons)
@@ -206,7 +206,7 @@ def test_a_hung_model_turns_diagnostics_error_and_nothing_is_commanded(run):
     config = make_config(prefix())
     config.ai.model.model_deadline_ms = 300.0
     node, h = run(config, ScriptedModel(script))
-    assert wait_until(lambda: node._call_hung, 5)
+    assert wait_until(lambda: node.watchdog.hung, 5)
     hung_at = len(h.outputs)
     assert wait_until(
         lambda: any(

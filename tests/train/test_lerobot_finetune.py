@@ -195,7 +195,7 @@ def test_the_output_loads_as_smol_vla_and_produces_actions(finetune):
 @pytest.mark.ros
 def test_the_output_drives_the_sim_robot_through_the_ros_node(finetune):
     pytest.importorskip("rclpy")
-    from joshua.ros.inference_node import run_node
+    from joshua.inference import run_node
 
     result, _ = finetune
     config = compose_system_config("infer", [
@@ -295,7 +295,7 @@ def test_act_trains_from_scratch_on_the_same_dataset(dataset, tmp_path):
     model = build_model(ModelConfig(type=ModelType.ACT, checkpoint=result.run_dir, device="cpu", action_dim=JOINTS))
     assert model.forward(observation())["action_chunk"].shape == (10, JOINTS)
     if importlib.util.find_spec("rclpy") is not None:  # and through the node on the sim robot, as infer.py runs it
-        from joshua.ros.inference_node import run_node
+        from joshua.inference import run_node
 
         stats = run_node(compose_system_config("infer", [
             "model=act", f"ai.model.checkpoint={result.run_dir}", "run.with_sim=true", "run.max_cycles=3",
