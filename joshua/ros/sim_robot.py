@@ -616,7 +616,7 @@ class SimRobotNode(_Node):
             self.goal_distances.append((round(t_s, 3), round(distance, 5)))
 
     def task_metrics(self) -> dict[str, Any]:
-        """What the run's summary shows of the task (joshua.ros.inference_node reads it back)."""
+        """What the run's summary shows of the task (joshua.inference.task_metrics reads it back)."""
         return {"first_command_s": self.first_command_s, "goal_distance": self.goal_distances,
                 "goals_set": self.goals_set}
 
