@@ -8,6 +8,7 @@ file with the training run's steps and wall time.
 
     python bench/imitation.py throughput --dataset outputs/datasets/pick_place_demos --policy act   # GPU
     python bench/imitation.py closed-loop --policy act --train outputs/train_lerobot/act_pick_place --episodes 100
+    python bench/imitation.py strip --eval outputs/bench_imitation/closed_loop_act --png docs/imitation_act_strip.png
 """
 
 from __future__ import annotations
@@ -89,6 +90,40 @@ def closed_loop_part(args: argparse.Namespace) -> None:
         raise SystemExit(rc)
 
 
+def strip_part(args: argparse.Namespace) -> None:
+    """Frames of the first successful episode in an evaluation's front-camera video, side by side.
+
+    The video starts 1 s before the node's first command and the episodes follow one another, so
+    episode k starts at VIDEO_PREROLL_S + the lengths of the episodes before it (a few ms of reset each aside).
+    """
+    import av
+    import numpy as np
+    from PIL import Image
+
+    from joshua.ros.sim_robot import VIDEO_PREROLL_S
+
+    summary = json.loads((args.eval / "eval_summary.json").read_text())
+    with av.open(str(args.eval / "sim_front.mp4")) as video:
+        stream = video.streams.video[0]
+        fps = float(stream.average_rate or 30)
+        frames = [f.to_ndarray(format="rgb24") for f in video.decode(stream)]
+    start = VIDEO_PREROLL_S
+    for episode in summary["per_episode"]:
+        end = start + float(episode["t"])
+        if end * fps > len(frames):
+            break
+        if episode["success"]:
+            last = start + float(episode["time_to_success_s"]) + 0.2
+            picks = np.linspace(start * fps, min(last * fps, len(frames) - 1), args.frames).round().astype(int)
+            args.png.parent.mkdir(parents=True, exist_ok=True)
+            Image.fromarray(np.concatenate([frames[i] for i in picks], axis=1)).save(args.png)
+            log.info("episode %d (seed %d): placed after %.2f s; strip %s", episode["episode"], episode["seed"],
+                     episode["time_to_success_s"], args.png)
+            return
+        start = end
+    raise SystemExit(f"{args.eval}: no successful episode within the {len(frames) / fps:.0f} s of video")
+
+
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parts = parser.add_subparsers(required=True)
@@ -113,6 +148,11 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--train-device", default="", help="where it trained, e.g. 'NVIDIA H100 80GB HBM3, 2026-12-18'")
     p.add_argument("override", nargs="*", help="extra eval.py overrides")
     p.set_defaults(func=closed_loop_part)
+    p = parts.add_parser("strip", help="a frame strip of the first successful episode of an evaluation's video")
+    p.add_argument("--eval", type=Path, required=True, help="the evaluation's run folder (closed-loop --out/...)")
+    p.add_argument("--png", type=Path, required=True)
+    p.add_argument("--frames", type=int, default=8)
+    p.set_defaults(func=strip_part)
     args = parser.parse_args(argv)
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s: %(message)s")
     args.func(args)

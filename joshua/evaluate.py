@@ -136,7 +136,9 @@ def run_evaluation(config: joshua_pb2.SystemConfig) -> dict[str, Any]:
     spinning = threading.Event()
     with make_tracker(config) as tracker:
         try:
-            sim = SimProcess(sim_cfg, video=ev.videos > 0, video_seconds=(ev.videos or 0) * (episode_s + 0.5) + 5)
+            # from the node's first command (1 s of pre-roll): episode 1 starts then, not after the model's load
+            sim = SimProcess(sim_cfg, video=ev.videos > 0, video_seconds=(ev.videos or 0) * (episode_s + 0.5) + 5,
+                             video_from_first_command=True)
             node_proc = _start_node(config, out)
             evaluator = _Evaluator(config, context)
             executor = make_executor(context)

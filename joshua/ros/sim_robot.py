@@ -228,6 +228,7 @@ class _Trajectory:
 
 
 GOAL_SAMPLE_S = 0.5  # how often the goal distance is sampled for the summary
+VIDEO_PREROLL_S = 1.0  # a video that starts at the first command keeps this much before it
 
 
 class _VideoWriter:
@@ -240,7 +241,7 @@ class _VideoWriter:
     """
 
     def __init__(self, path: str | Path, width: int, height: int, fps: float, seconds: float,
-                 wait_for_command: bool = False, preroll_s: float = 1.0):
+                 wait_for_command: bool = False, preroll_s: float = VIDEO_PREROLL_S):
         import collections
 
         import av
