@@ -7,6 +7,7 @@ ai:
   training:
     backend: isaac
 backend:
+  scheme: cleanrl               # rsl_rl's update: GAE once per update, single steps shuffled, a Gaussian policy
   num_envs: 4096                # AntEnvCfg.scene.num_envs
   total_timesteps: 131072000    # max_iterations 1000 × 32 steps × 4096 envs
   num_steps: 32                 # num_steps_per_env

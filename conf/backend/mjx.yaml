@@ -3,12 +3,13 @@
 # `backend.learning_rate=1e-4` works on the command line; train.yaml copies them into
 # ai.training.ppo. Every key is null here: null = unset = the default declared once in
 # joshua/config/training.py (PPOValues; docs/training.md lists the defaults and ranges), CleanRL's
-# settings (GAE γ 0.99 λ 0.95, clip 0.2, 4 epochs × 32 minibatches). The keys are listed so that
+# scheme and settings (GAE γ 0.99 λ 0.95, clip 0.2, 4 epochs × 32 minibatches). The keys are listed so that
 # each one can be overridden without a `+`; the written system_config.pbtxt holds every value used.
 ai:
   training:
     backend: mjx
 backend:
+  scheme: null                  # cleanrl, or brax: Brax's PPO (segments, vtrace, tanh-normal policy, lecun_uniform)
   num_envs: null
   total_timesteps: null
   num_steps: null               # unroll per env per update (batch = num_envs × num_steps)
@@ -29,17 +30,14 @@ backend:
   max_grad_norm: null           # 0 = no clipping
   adam_eps: null
   norm_adv: null
-  norm_adv_batch: null          # true: advantages normalised over the whole batch (rsl_rl), not per minibatch
+  norm_adv_batch: null          # scheme cleanrl, true: advantages normalised over the whole batch (rsl_rl)
   normalize_observations: null
   reward_scale: null
   hidden_sizes: null
   activation: null
   shared_backbone: null         # true: one trunk with actor and critic heads
-  segment_length: null          # >0: Brax's per-minibatch GAE on segments of this many steps
-  advantage_form: null          # or vtrace (Brax's policy advantage: r + γ·G^λ(next) − V)
+  segment_length: null          # scheme brax: steps per segment (GAE recomputed per minibatch on each)
   obs_clip: null                # ± clip of normalised observations; <= 0: none (Brax)
-  policy_distribution: null     # or tanh_normal (Brax's squashed Gaussian with a per-state std)
   target_kl: null               # 0 = no early stop
   init_log_std: null
-  network_init: null            # orthogonal (CleanRL) or lecun_uniform (Brax)
   eval_envs: null               # > 0: deterministic evaluation episodes at each log

@@ -24,9 +24,7 @@ backend:
   num_minibatches: 32
   activation: swish
   max_grad_norm: 0
+  scheme: brax
   segment_length: 5
-  advantage_form: vtrace
-  policy_distribution: tanh_normal
-  network_init: lecun_uniform
   adam_eps: 1.0e-8
   eval_envs: 128

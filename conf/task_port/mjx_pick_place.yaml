@@ -17,8 +17,6 @@ backend:
   update_epochs: 8
   num_minibatches: 32
   max_grad_norm: 1.0
+  scheme: brax
   segment_length: 10
-  advantage_form: vtrace
-  policy_distribution: tanh_normal
-  network_init: lecun_uniform
   eval_envs: 256

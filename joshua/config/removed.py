@@ -25,8 +25,19 @@ REMOVED_FIELDS: dict[str, dict[str, str]] = {
         "recompute_advantages": (
             "true recomputed the advantages with the current value function before every epoch. "
             "Advantages are now computed once per update from the rollout's values (the default, "
-            "CleanRL's scheme), the only form with segment_length 0; segment_length > 0 recomputes "
-            "them per minibatch (Brax's scheme)"
+            "CleanRL's scheme, scheme: cleanrl); scheme: brax recomputes them per minibatch"
+        ),
+        "advantage_form": (
+            "it chose the policy advantage, gae or Brax's vtrace. The scheme sets it now: scheme: cleanrl "
+            "uses gae, scheme: brax uses vtrace; set backend.scheme instead"
+        ),
+        "policy_distribution": (
+            "it chose the policy, CleanRL's Gaussian or Brax's tanh_normal. The scheme sets it now: "
+            "scheme: cleanrl is the Gaussian, scheme: brax the tanh-normal; set backend.scheme instead"
+        ),
+        "network_init": (
+            "it chose the initial weights, orthogonal or Brax's lecun_uniform. The scheme sets them now: "
+            "scheme: cleanrl is orthogonal, scheme: brax lecun_uniform; set backend.scheme instead"
         ),
     },
 }

@@ -30,6 +30,16 @@ LR_SCHEDULES = ("constant", "adaptive")
 DISTRIBUTIONS = ("gaussian", "tanh_normal")
 NETWORK_INITS = ("orthogonal", "lecun_uniform")
 ADVANTAGE_FORMS = ("gae", "vtrace")
+# A scheme is a whole PPO recipe: its update step (joshua/train/ppo/schemes/) and its policy. cleanrl:
+# GAE once over the unroll, single steps shuffled, a Gaussian with a free log std, orthogonal weights
+# (CleanRL's ppo_continuous_action.py). brax: the unroll cut into `segment_length`-step segments shuffled
+# whole, GAE with vtrace's policy advantage recomputed per minibatch, a tanh-normal with a per-state
+# std, lecun_uniform weights (brax/training/agents/ppo).
+SCHEMES = ("cleanrl", "brax")
+# each scheme's policy: (distribution, initial weights)
+SCHEME_POLICY = {"cleanrl": ("gaussian", "orthogonal"), "brax": ("tanh_normal", "lecun_uniform")}
+# Options that only one scheme reads: written (and allowed) only under that scheme.
+SCHEME_OPTIONS = {"segment_length": "brax", "norm_adv_batch": "cleanrl"}
 CLEANRL_OBS_CLIP = 10.0  # CleanRL's ± clip of normalised observations
 
 
@@ -72,6 +82,7 @@ def _setting(default: Any, allowed: Range | tuple[str, ...] | None = None, doc: 
 class PPOValues:
     """Every PPO hyperparameter with its one default and its allowed values (plain Python)."""
 
+    scheme: str = _setting("cleanrl", SCHEMES, "the PPO recipe: CleanRL's (per-step) or Brax's (segments)")
     num_envs: int = _setting(2048, AT_LEAST_1, "parallel environments")
     total_timesteps: int = _setting(50_000_000, AT_LEAST_1, "env steps of the whole run")
     num_steps: int = _setting(80, AT_LEAST_1, "unroll length per env per update (batch = num_envs × num_steps)")
@@ -99,12 +110,9 @@ class PPOValues:
     desired_kl: float = _setting(0.01, POSITIVE, "adaptive schedule's KL target")
     min_learning_rate: float = _setting(1e-5, POSITIVE, "adaptive schedule's lower bound")
     max_learning_rate: float = _setting(1e-2, POSITIVE, "adaptive schedule's upper bound")
-    norm_adv_batch: bool = _setting(False, doc="normalise advantages over the whole batch (rsl_rl)")
+    norm_adv_batch: bool = _setting(False, doc="scheme cleanrl: normalise advantages over the whole batch (rsl_rl)")
     adam_eps: float = _setting(1e-5, POSITIVE, "Adam epsilon")
-    segment_length: int = _setting(0, NON_NEGATIVE, ">0: Brax's per-minibatch GAE on segments of this length")
-    policy_distribution: str = _setting("gaussian", DISTRIBUTIONS, "CleanRL's Gaussian or Brax's tanh-normal")
-    network_init: str = _setting("orthogonal", NETWORK_INITS, "CleanRL's or Brax's initial weights")
-    advantage_form: str = _setting("gae", ADVANTAGE_FORMS, "gae, or Brax's vtrace policy advantage")
+    segment_length: int = _setting(10, AT_LEAST_1, "scheme brax: steps per segment (Brax's unroll_length)")
     obs_clip: float = _setting(CLEANRL_OBS_CLIP, FINITE, "± clip of normalised observations; <= 0: none")
 
     def __post_init__(self) -> None:
@@ -153,12 +161,12 @@ def check_ppo(values: PPOValues, path: str = PPO_PATH) -> None:
     if v.min_learning_rate > v.max_learning_rate:
         raise ConfigError(f"{path}.min_learning_rate = {v.min_learning_rate:g} > max_learning_rate = "
                           f"{v.max_learning_rate:g}; allowed: min_learning_rate <= max_learning_rate")
-    if v.segment_length and v.num_steps % v.segment_length:
+    if v.scheme == "brax" and v.num_steps % v.segment_length:
         raise ConfigError(f"{path}.segment_length = {v.segment_length} must divide num_steps = {v.num_steps} "
                           f"(allowed: a divisor of {v.num_steps})")
-    if v.segment_length and v.norm_adv_batch:
-        raise ConfigError(f"{path}: norm_adv_batch needs advantages before the epochs; segment_length > 0 "
-                          "recomputes them per minibatch")
+    if v.scheme == "brax" and v.norm_adv_batch:
+        raise ConfigError(f"{path}: norm_adv_batch needs advantages before the epochs; scheme 'brax' "
+                          "recomputes them per minibatch (allowed with scheme cleanrl)")
     check_minibatches(v, 1, path)
 
 
@@ -168,13 +176,27 @@ def check_minibatches(values: PPOValues, devices: int, path: str = PPO_PATH) -> 
     if v.num_envs % devices:
         raise ConfigError(f"{path}.num_envs = {v.num_envs} must be divisible by the {devices} devices "
                           f"(allowed: a multiple of {devices})")
-    units = v.num_steps // v.segment_length if v.segment_length else v.num_steps
+    segments = v.scheme == "brax"
+    units = v.num_steps // v.segment_length if segments else v.num_steps
     local_batch = v.num_envs // devices * units
     if local_batch % v.num_minibatches:
-        unit = "num_steps / segment_length" if v.segment_length else "num_steps"
+        unit = "num_steps / segment_length" if segments else "num_steps"
         on = f" / {devices} devices" if devices > 1 else ""
         raise ConfigError(f"{path}.num_minibatches = {v.num_minibatches} must divide num_envs{on} × {unit} = "
                           f"{local_batch} (allowed: a divisor of {local_batch})")
+
+
+def scheme_of(ppo: joshua_pb2.PPOConfig) -> str:
+    return ppo.scheme if ppo.HasField("scheme") else PPOValues.scheme
+
+
+def check_scheme_options(ppo: joshua_pb2.PPOConfig, path: str = PPO_PATH) -> None:
+    """An option of one scheme set under the other is a mistake (it would be ignored): name both."""
+    scheme = scheme_of(ppo)
+    for name, owner in SCHEME_OPTIONS.items():
+        if owner != scheme and ppo.HasField(name):
+            raise ConfigError(f"{path}.{name} is an option of scheme {owner!r}, and this run's scheme is "
+                              f"{scheme!r}: set scheme {owner!r} (backend.scheme={owner}) or delete {name}")
 
 
 def ppo_values_from_message(ppo: joshua_pb2.PPOConfig, cls: type = PPOValues) -> Any:
@@ -206,8 +228,11 @@ def apply_training_defaults(config: joshua_pb2.SystemConfig) -> joshua_pb2.Syste
     _fill(tc, TRAINING_DEFAULTS)
     if backend in PPO_BACKENDS:
         # Written field by field (ppo_values_from_message would raise on a bad value before
-        # validate_training can name it with the same message).
+        # validate_training can name it with the same message); another scheme's options stay unset.
+        scheme = scheme_of(tc.ppo)
         for f in fields(PPOValues):
+            if SCHEME_OPTIONS.get(f.name, scheme) != scheme:
+                continue
             if f.name == "hidden_sizes":
                 if not tc.ppo.hidden_sizes:
                     tc.ppo.hidden_sizes.extend(f.default)
@@ -242,6 +267,7 @@ def validate_training(config: joshua_pb2.SystemConfig) -> None:
     if backend in PPO_BACKENDS:
         if not tc.task.name:
             raise ConfigError("ai.training.task.name is required (e.g. task=reach)")
+        check_scheme_options(tc.ppo)
         ppo_values_from_message(tc.ppo)  # PPOValues.__post_init__ checks every value and combination
     if backend == "lerobot":
         _check_message(tc.lerobot, LEROBOT_DEFAULTS, "ai.training.lerobot")

@@ -296,7 +296,7 @@ class TaskConfig(_message.Message):
     def __init__(self, name: _Optional[str] = ..., mjcf: _Optional[str] = ..., observations: _Optional[_Iterable[_Union[TermConfig, _Mapping]]] = ..., rewards: _Optional[_Iterable[_Union[TermConfig, _Mapping]]] = ..., terminations: _Optional[_Iterable[_Union[TermConfig, _Mapping]]] = ..., resets: _Optional[_Iterable[_Union[TermConfig, _Mapping]]] = ..., control_dt: _Optional[float] = ..., physics_substeps: _Optional[int] = ..., episode_length: _Optional[int] = ..., solver: _Optional[_Union[_struct_pb2.Struct, _Mapping]] = ..., auto_reset: _Optional[str] = ..., params: _Optional[_Union[_struct_pb2.Struct, _Mapping]] = ...) -> None: ...
 
 class PPOConfig(_message.Message):
-    __slots__ = ("num_envs", "total_timesteps", "num_steps", "learning_rate", "anneal_lr", "gamma", "gae_lambda", "update_epochs", "num_minibatches", "clip_coef", "clip_vloss", "ent_coef", "vf_coef", "max_grad_norm", "norm_adv", "normalize_observations", "reward_scale", "hidden_sizes", "activation", "target_kl", "init_log_std", "shared_backbone", "eval_envs", "lr_schedule", "desired_kl", "min_learning_rate", "max_learning_rate", "norm_adv_batch", "adam_eps", "segment_length", "policy_distribution", "network_init", "advantage_form", "obs_clip")
+    __slots__ = ("num_envs", "total_timesteps", "num_steps", "learning_rate", "anneal_lr", "gamma", "gae_lambda", "update_epochs", "num_minibatches", "clip_coef", "clip_vloss", "ent_coef", "vf_coef", "max_grad_norm", "norm_adv", "normalize_observations", "reward_scale", "hidden_sizes", "activation", "target_kl", "init_log_std", "shared_backbone", "eval_envs", "lr_schedule", "desired_kl", "min_learning_rate", "max_learning_rate", "norm_adv_batch", "adam_eps", "segment_length", "obs_clip", "scheme")
     NUM_ENVS_FIELD_NUMBER: _ClassVar[int]
     TOTAL_TIMESTEPS_FIELD_NUMBER: _ClassVar[int]
     NUM_STEPS_FIELD_NUMBER: _ClassVar[int]
@@ -327,10 +327,8 @@ class PPOConfig(_message.Message):
     NORM_ADV_BATCH_FIELD_NUMBER: _ClassVar[int]
     ADAM_EPS_FIELD_NUMBER: _ClassVar[int]
     SEGMENT_LENGTH_FIELD_NUMBER: _ClassVar[int]
-    POLICY_DISTRIBUTION_FIELD_NUMBER: _ClassVar[int]
-    NETWORK_INIT_FIELD_NUMBER: _ClassVar[int]
-    ADVANTAGE_FORM_FIELD_NUMBER: _ClassVar[int]
     OBS_CLIP_FIELD_NUMBER: _ClassVar[int]
+    SCHEME_FIELD_NUMBER: _ClassVar[int]
     num_envs: int
     total_timesteps: int
     num_steps: int
@@ -361,11 +359,9 @@ class PPOConfig(_message.Message):
     norm_adv_batch: bool
     adam_eps: float
     segment_length: int
-    policy_distribution: str
-    network_init: str
-    advantage_form: str
     obs_clip: float
-    def __init__(self, num_envs: _Optional[int] = ..., total_timesteps: _Optional[int] = ..., num_steps: _Optional[int] = ..., learning_rate: _Optional[float] = ..., anneal_lr: _Optional[bool] = ..., gamma: _Optional[float] = ..., gae_lambda: _Optional[float] = ..., update_epochs: _Optional[int] = ..., num_minibatches: _Optional[int] = ..., clip_coef: _Optional[float] = ..., clip_vloss: _Optional[bool] = ..., ent_coef: _Optional[float] = ..., vf_coef: _Optional[float] = ..., max_grad_norm: _Optional[float] = ..., norm_adv: _Optional[bool] = ..., normalize_observations: _Optional[bool] = ..., reward_scale: _Optional[float] = ..., hidden_sizes: _Optional[_Iterable[int]] = ..., activation: _Optional[str] = ..., target_kl: _Optional[float] = ..., init_log_std: _Optional[float] = ..., shared_backbone: _Optional[bool] = ..., eval_envs: _Optional[int] = ..., lr_schedule: _Optional[str] = ..., desired_kl: _Optional[float] = ..., min_learning_rate: _Optional[float] = ..., max_learning_rate: _Optional[float] = ..., norm_adv_batch: _Optional[bool] = ..., adam_eps: _Optional[float] = ..., segment_length: _Optional[int] = ..., policy_distribution: _Optional[str] = ..., network_init: _Optional[str] = ..., advantage_form: _Optional[str] = ..., obs_clip: _Optional[float] = ...) -> None: ...
+    scheme: str
+    def __init__(self, num_envs: _Optional[int] = ..., total_timesteps: _Optional[int] = ..., num_steps: _Optional[int] = ..., learning_rate: _Optional[float] = ..., anneal_lr: _Optional[bool] = ..., gamma: _Optional[float] = ..., gae_lambda: _Optional[float] = ..., update_epochs: _Optional[int] = ..., num_minibatches: _Optional[int] = ..., clip_coef: _Optional[float] = ..., clip_vloss: _Optional[bool] = ..., ent_coef: _Optional[float] = ..., vf_coef: _Optional[float] = ..., max_grad_norm: _Optional[float] = ..., norm_adv: _Optional[bool] = ..., normalize_observations: _Optional[bool] = ..., reward_scale: _Optional[float] = ..., hidden_sizes: _Optional[_Iterable[int]] = ..., activation: _Optional[str] = ..., target_kl: _Optional[float] = ..., init_log_std: _Optional[float] = ..., shared_backbone: _Optional[bool] = ..., eval_envs: _Optional[int] = ..., lr_schedule: _Optional[str] = ..., desired_kl: _Optional[float] = ..., min_learning_rate: _Optional[float] = ..., max_learning_rate: _Optional[float] = ..., norm_adv_batch: _Optional[bool] = ..., adam_eps: _Optional[float] = ..., segment_length: _Optional[int] = ..., obs_clip: _Optional[float] = ..., scheme: _Optional[str] = ...) -> None: ...
 
 class TrainingConfig(_message.Message):
     __slots__ = ("backend", "task", "ppo", "seed", "output_dir", "resume", "save_interval", "log_interval", "video_interval", "viewer", "distributed", "lerobot", "max_seconds", "video_steps")

@@ -26,7 +26,13 @@ import numpy as np
 from joshua.config.compile import message_to_dict
 from joshua.config.errors import ConfigError
 from joshua.config.secrets import redact_config
-from joshua.config.training import BACKENDS, TRAINING_DEFAULTS, VIEWERS, ppo_values_from_message
+from joshua.config.training import (
+    BACKENDS,
+    SCHEME_POLICY,
+    TRAINING_DEFAULTS,
+    VIEWERS,
+    ppo_values_from_message,
+)
 from joshua.proto import joshua_pb2
 from joshua.train.result import TrainResult
 
@@ -79,7 +85,8 @@ def ppo_settings(ppo: joshua_pb2.PPOConfig):
     return ppo_values_from_message(ppo, PPOSettings)
 
 
-# The settings that fix the layout of the saved parameters and optimizer state.
+# The settings that fix the layout of the saved parameters and optimizer state (the scheme fixes the
+# policy distribution).
 LAYOUT_SETTINGS = ("hidden_sizes", "activation", "shared_backbone", "policy_distribution")
 # What every checkpoint of this trainer records about how its optimizer state is stored (with the
 # network's STACKED_TRUNKS): over one flat parameter vector, which the minibatch steps carry.
@@ -112,10 +119,16 @@ def check_resumable(metadata: dict[str, Any], cfg, resume: str, env=None) -> Non
         was, now = saved.get(name), getattr(cfg, name)
         if name == "hidden_sizes":
             was, now = list(was or []), list(now)
-        if was != now:
-            raise ConfigError(f"ai.training.resume={resume}: the checkpoint was trained with backend.{name}="
-                              f"{was!r}, this run has {now!r}; set backend.{name} to the checkpoint's value "
-                              f"to resume it")
+        if was == now:
+            continue
+        if name == "policy_distribution":
+            scheme = next((s for s, (distribution, _) in SCHEME_POLICY.items() if distribution == was), "?")
+            raise ConfigError(f"ai.training.resume={resume}: the checkpoint's policy is {was!r} (scheme {scheme!r}), "
+                              f"this run's is {now!r} (scheme {cfg.scheme!r}); set backend.scheme={scheme} to "
+                              "resume it")
+        raise ConfigError(f"ai.training.resume={resume}: the checkpoint was trained with backend.{name}="
+                          f"{was!r}, this run has {now!r}; set backend.{name} to the checkpoint's value "
+                          f"to resume it")
 
 
 _COMPILED: dict[tuple, tuple[Any, Any]] = {}

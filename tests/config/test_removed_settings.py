@@ -27,7 +27,10 @@ def test_the_proto_reserves_exactly_the_removed_fields():
 @pytest.mark.parametrize(("field", "kept"), [
     ("stacked_trunks", "The stacked MLP (the default) is now the only layout"),
     ("flat_params", "The flat vector (the default) is now the only form"),
-    ("recompute_advantages", "the only form with segment_length 0"),
+    ("recompute_advantages", "scheme: brax recomputes them per minibatch"),
+    ("advantage_form", "scheme: cleanrl uses gae, scheme: brax uses vtrace; set backend.scheme instead"),
+    ("policy_distribution", "scheme: brax the tanh-normal; set backend.scheme instead"),
+    ("network_init", "scheme: brax lecun_uniform; set backend.scheme instead"),
 ])
 def test_an_old_config_setting_a_removed_field_names_it(field, kept):
     text = f"operation_mode: TRAINING\nai {{\n  training {{\n    ppo {{\n      {field}: true\n    }}\n  }}\n}}\n"

@@ -9,7 +9,7 @@ import yaml
 
 from joshua.config import ConfigError, finalize, parse_pbtxt, to_pbtxt
 from joshua.config.compose import CONF_DIR, compose_system_config
-from joshua.config.training import ACTIVATIONS, PPOValues
+from joshua.config.training import ACTIVATIONS, SCHEME_OPTIONS, PPOValues
 
 BARE = 'operation_mode: TRAINING\nai { training { task { name: "reach" } ppo { %s } } }\n'
 
@@ -20,10 +20,14 @@ def test_unset_takes_the_default_and_zero_is_a_value():
     assert unset.ai.training.ppo.gamma == 0.99 and zero.ai.training.ppo.gamma == 0.0
     assert unset.ai.training.ppo.max_grad_norm == 0.5 and zero.ai.training.ppo.max_grad_norm == 0.0
     assert unset.ai.training.ppo.norm_adv and not zero.ai.training.ppo.norm_adv
-    # the written config holds every value the run uses, and reading it back changes nothing
-    for f in fields(PPOValues):
-        assert f.name == "hidden_sizes" or unset.ai.training.ppo.HasField(f.name), f.name
-    assert finalize(parse_pbtxt(to_pbtxt(unset))) == unset
+    # the written config holds every value the run uses (not the other scheme's options), and reading
+    # it back changes nothing
+    brax = finalize(parse_pbtxt(BARE % 'scheme: "brax"'))
+    for config, scheme in ((unset, "cleanrl"), (brax, "brax")):
+        for f in fields(PPOValues):
+            used = SCHEME_OPTIONS.get(f.name, scheme) == scheme
+            assert f.name == "hidden_sizes" or config.ai.training.ppo.HasField(f.name) == used, (scheme, f.name)
+        assert finalize(parse_pbtxt(to_pbtxt(config))) == config
 
 
 @pytest.mark.parametrize(("ppo", "message"), [
@@ -36,6 +40,10 @@ def test_unset_takes_the_default_and_zero_is_a_value():
     ("hidden_sizes: [64, 0]", "ai.training.ppo.hidden_sizes[1] = 0: out of range; allowed >= 1"),
     ('lr_schedule: "adaptve"', "lr_schedule 'adaptve': allowed constant, adaptive (did you mean \"adaptive\"?)"),
     ("min_learning_rate: 0.1 max_learning_rate: 0.01", "min_learning_rate = 0.1 > max_learning_rate = 0.01"),
+    ('scheme: "brx"', "ai.training.ppo.scheme 'brx': allowed cleanrl, brax (did you mean \"brax\"?)"),
+    ("segment_length: 5", "ai.training.ppo.segment_length is an option of scheme 'brax', and this run's scheme is "
+                          "'cleanrl'"),
+    ('scheme: "brax" norm_adv_batch: false', "ai.training.ppo.norm_adv_batch is an option of scheme 'cleanrl'"),
 ])
 def test_out_of_range_values_name_the_field_and_the_range(ppo, message):
     with pytest.raises(ConfigError) as err:

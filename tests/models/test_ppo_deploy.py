@@ -101,8 +101,7 @@ def reach_env():
 
 LAYOUTS = {
     "gaussian": ["backend.activation=elu"],                     # CleanRL's Gaussian policy, separate trunks
-    "tanh_normal": ["backend.policy_distribution=tanh_normal", "backend.network_init=lecun_uniform",
-                    "backend.activation=swish"],
+    "tanh_normal": ["backend.scheme=brax", "backend.activation=swish"],   # Brax's tanh-normal, lecun_uniform
     "shared": ["backend.shared_backbone=true", "backend.activation=gelu", "backend.hidden_sizes=[32,16,8]",
                "backend.init_log_std=-0.5", "backend.obs_clip=-1"],
 }

@@ -28,6 +28,10 @@ def settings_of(metadata: dict) -> PPOSettings:
     names = {f.name for f in fields(PPOSettings)}
     values = {k: v for k, v in metadata["ppo"].items() if k in names}
     values["hidden_sizes"] = tuple(values["hidden_sizes"])
+    if "scheme" not in values:  # written before `scheme`: segment_length > 0 was Brax's scheme, 0 CleanRL's
+        values["scheme"] = "brax" if values.get("segment_length") else "cleanrl"
+        if not values.get("segment_length"):
+            values.pop("segment_length", None)
     return PPOSettings(**values)
 
 

@@ -42,12 +42,14 @@ def config_error(proc: subprocess.CompletedProcess) -> str:
     ("backend.activation=relux", 'ai.training.ppo.activation \'relux\': allowed relu, tanh, elu, swish, gelu '
                                  '(did you mean "relu"?)'),
     ("backend.num_minibatches=7", "ai.training.ppo.num_minibatches = 7 must divide num_envs × num_steps = 1024"),
-    ("backend.segment_length=5", "ai.training.ppo.segment_length = 5 must divide num_steps = 16"),
+    ("backend.scheme=brax backend.segment_length=5", "ai.training.ppo.segment_length = 5 must divide num_steps = 16"),
+    ("backend.segment_length=4", "ai.training.ppo.segment_length is an option of scheme 'brax', and this run's "
+                                 "scheme is 'cleanrl': set scheme 'brax' (backend.scheme=brax) or delete"),
     ("ai.training.log_interval=0", "ai.training.log_interval = 0: out of range; allowed >= 1"),
 ])
 def test_out_of_range_training_settings_exit_2_naming_the_field(tmp_path, override, expected):
     started = time.monotonic()
-    line = config_error(run("train.py", *TINY, override, f"hydra.run.dir={tmp_path / 'run'}", cwd=tmp_path))
+    line = config_error(run("train.py", *TINY, *override.split(), f"hydra.run.dir={tmp_path / 'run'}", cwd=tmp_path))
     assert expected in line
     assert time.monotonic() - started < 60  # refused before JAX compiles anything
     assert not (tmp_path / "run" / "checkpoints").exists()

@@ -1,4 +1,4 @@
-"""The Brax replica (segment_length > 0, tanh_normal, lecun_uniform, advantage_form vtrace) against
+"""The Brax scheme (segments, tanh_normal, lecun_uniform, the vtrace advantage) against
 Brax's own GAE and PPO loss (brax 0.14.2, installed): the same weights, normaliser and minibatch give the
 same loss and the same gradient. The entropy bonus is left out (ent_coef 0): Brax estimates it from
 a fresh sample, ours from the rollout's, which agree only in expectation."""
@@ -38,7 +38,7 @@ def as_brax(params: dict) -> brax_losses.PPONetworkParams:
 
 
 def test_vtrace_advantage_is_braxs_and_the_targets_are_shared():
-    """advantage_form "vtrace" is Brax's own compute_gae: the same value targets as "gae",
+    """The "vtrace" form (scheme brax) is Brax's own compute_gae: the same value targets as "gae",
     advantages r_t + γ·G^λ_{t+1} − V_t, across terminations and truncations."""
     g, lam = 0.97, 0.95
     keys = jax.random.split(jax.random.PRNGKey(7), 4)
@@ -58,8 +58,8 @@ def test_vtrace_advantage_is_braxs_and_the_targets_are_shared():
     assert float(jnp.max(jnp.abs(adv_gae - adv_brax))) > 1e-2  # another estimator, on the same targets
     with pytest.raises(ValueError, match="allowed gae, vtrace"):
         compute_gae(rewards, values, boot, done, truncation, g, lam, "retrace")
-    with pytest.raises(ValueError, match="ai.training.ppo.advantage_form"):
-        PPOSettings(advantage_form="vtrac")
+    with pytest.raises(ValueError, match="ai.training.ppo.scheme 'brx'"):
+        PPOSettings(scheme="brx")
 
 
 @pytest.mark.slow
@@ -127,22 +127,21 @@ def test_segment_loss_is_braxs_ppo_loss(form):
 
 
 def test_the_brax_replica_is_a_set_of_overrides_and_an_experiment():
-    """The Brax-replica overrides (Brax's scheme as options of ours) compose to the settings above, and
-    `experiment=ant_brax` is that replica with the bench's shared (Brax's published) hyperparameters."""
+    """`scheme: brax` composes to the settings above, and `experiment=ant_brax` is that scheme with
+    the bench's shared (Brax's published) hyperparameters."""
     from joshua.config.compose import compose_system_config
     from joshua.train.trainer import ppo_settings
 
-    replica = ["backend.segment_length=5", "backend.policy_distribution=tanh_normal",
-               "backend.network_init=lecun_uniform", "+backend.adam_eps=1e-8", "backend.advantage_form=vtrace"]
+    replica = ["backend.scheme=brax", "backend.segment_length=5", "+backend.adam_eps=1e-8"]
     cfg = ppo_settings(compose_system_config("train", ["task=ant", *replica]).ai.training.ppo)
     assert (cfg.segment_length, cfg.policy_distribution, cfg.network_init) == (5, "tanh_normal", "lecun_uniform")
-    assert cfg.adam_eps == 1e-8 and cfg.advantage_form == "vtrace" and cfg.squash
-    assert ppo_settings(compose_system_config("train", ["task=ant"]).ai.training.ppo).advantage_form == "gae"
+    assert cfg.adam_eps == 1e-8 and cfg.scheme == "brax" and cfg.squash
+    assert ppo_settings(compose_system_config("train", ["task=ant"]).ai.training.ppo).scheme == "cleanrl"
 
     training = compose_system_config("train", ["experiment=ant_brax"]).ai.training
     brax = ppo_settings(training.ppo)
     assert training.task.name == "ant"
-    for name in ("segment_length", "policy_distribution", "network_init", "adam_eps", "advantage_form"):
+    for name in ("scheme", "segment_length", "policy_distribution", "network_init", "adam_eps"):
         assert getattr(brax, name) == getattr(cfg, name), name
     assert (brax.num_envs, brax.num_steps, brax.update_epochs, brax.num_minibatches) == (2048, 80, 4, 32)
     assert (brax.gamma, brax.gae_lambda, brax.clip_coef, brax.ent_coef) == pytest.approx((GAMMA, LAMBDA, CLIP, 0.01))

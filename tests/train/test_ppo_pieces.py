@@ -154,8 +154,12 @@ def test_network_init_orthogonal_or_brax_lecun_uniform():
         assert np.var(k) == pytest.approx(1.0 / fan_in, rel=0.15)
 
 
-def test_network_init_unknown_name_is_a_clear_error():
+def test_the_scheme_picks_the_policy_and_an_unknown_scheme_is_a_clear_error():
+    """cleanrl: CleanRL's Gaussian with orthogonal weights; brax: Brax's tanh-normal with lecun_uniform."""
     from joshua.train.ppo.update import PPOSettings
 
-    with pytest.raises(ValueError, match="network_init 'xavier': allowed orthogonal, lecun_uniform"):
-        PPOSettings(network_init="xavier")
+    cleanrl, brax = PPOSettings().network(4), PPOSettings(scheme="brax").network(4)
+    assert (cleanrl.distribution, cleanrl.weight_init) == ("gaussian", "orthogonal")
+    assert (brax.distribution, brax.weight_init) == ("tanh_normal", "lecun_uniform")
+    with pytest.raises(ValueError, match="scheme 'brx': allowed cleanrl, brax"):
+        PPOSettings(scheme="brx")

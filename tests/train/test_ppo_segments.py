@@ -1,5 +1,5 @@
-"""Brax's advantage scheme (`segment_length` > 0): the rollout cut into segments, GAE recomputed in
-every minibatch with the current value function. Checked against the CleanRL path it must equal."""
+"""Brax's scheme (`scheme: brax`): the rollout cut into segments, GAE recomputed in every minibatch
+with the current value function. Checked against the CleanRL scheme where the two must agree."""
 
 from __future__ import annotations
 
@@ -9,22 +9,25 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from jax.sharding import PartitionSpec as P
 
 from joshua.config.compose import compose_system_config
 from joshua.envs import make_env
 from joshua.train.ppo.gae import compute_gae
 from joshua.train.ppo.loss import normalize_advantages, ppo_loss, segment_ppo_loss
 from joshua.train.ppo.networks import ActorCritic, Normalizer, gaussian_log_prob
+from joshua.train.ppo.rollout import collect
+from joshua.train.ppo.schemes import brax, cleanrl
+from joshua.train.ppo.schemes.brax import cut_segments, to_segments
 from joshua.train.ppo.update import (
     PPOSettings,
-    cut_segments,
     init_train_state,
     init_train_states,
     make_mesh,
+    make_optimizer,
     make_update,
     replicate,
     reset_envs,
-    to_segments,
 )
 
 
@@ -101,24 +104,44 @@ def params_after_two_updates(env, cfg: PPOSettings, seed: int = 0):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("distribution", ["gaussian", "tanh_normal"])
-def test_one_segment_per_unroll_gives_the_cleanrl_update(reach_env, distribution):
-    """One minibatch, one epoch, no obs normalisation: recomputing GAE with the params that collected
-    the rollout must give the CleanRL update exactly (up to float round-off)."""
+@pytest.mark.parametrize("policy_scheme", ["cleanrl", "brax"])
+def test_one_segment_per_unroll_gives_the_cleanrl_update(reach_env, policy_scheme):
+    """One minibatch, one epoch, no obs normalisation, λ = 1 (where Brax's vtrace advantage is GAE's):
+    Brax's step on one segment per unroll, recomputing GAE with the params that collected it, must
+    give CleanRL's step exactly (up to float round-off), for either scheme's policy. No entropy bonus:
+    the schemes' policies count it differently (tests/train/test_ppo_tanh.py)."""
     base = dict(num_envs=8, num_steps=8, update_epochs=1, num_minibatches=1, hidden_sizes=(16, 16),
-                learning_rate=1e-2, normalize_observations=False, gamma=0.97, reward_scale=10.0,
-                ent_coef=0.01, policy_distribution=distribution)
-    params = [jax.tree.leaves(params_after_two_updates(reach_env, PPOSettings(**base, segment_length=segment)))
-              for segment in (0, 8)]
+                learning_rate=1e-2, normalize_observations=False, gamma=0.97, gae_lambda=1.0, reward_scale=10.0,
+                ent_coef=0.0)
+    owner = PPOSettings(**base, scheme=policy_scheme, segment_length=8) if policy_scheme == "brax" else \
+        PPOSettings(**base)
+    apply_fn = owner.network(reach_env.action_size).apply
+    mesh = make_mesh(jax.devices()[:1])
+    ts = init_train_state(reach_env, owner, 0)
+    es = jax.vmap(reach_env.reset)(jax.random.split(jax.random.PRNGKey(3), owner.num_envs))
+    es, traj = jax.jit(lambda s: collect(reach_env, apply_fn, ts.params, ts.normalizer, s, jax.random.PRNGKey(4),
+                                         owner.num_steps, squash=owner.squash))(es)
+
+    def step(learn, cfg):
+        def run(ts, traj, last_obs):
+            return learn(cfg, apply_fn, make_optimizer(cfg), None, ts, ts.normalizer, traj, last_obs,
+                         jax.random.PRNGKey(5))[0]
+        return jax.jit(jax.shard_map(run, mesh=mesh, in_specs=(P(), P(), P()), out_specs=P(), check_vma=False))(
+            ts, traj, es.obs)
+
+    params = [jax.tree.leaves(step(cleanrl.learn, PPOSettings(**base))),
+              jax.tree.leaves(step(brax.learn, PPOSettings(**base, scheme="brax", segment_length=8)))]
     for a, b in zip(*params, strict=True):
         np.testing.assert_allclose(np.asarray(b), np.asarray(a), rtol=1e-3, atol=1e-5)
+    assert not np.allclose(np.asarray(params[0][0]), np.asarray(jax.tree.leaves(ts.params)[0]))  # it learned
 
 
 def test_bad_segment_lengths_name_the_field():
     with pytest.raises(ValueError, match="segment_length = 3 must divide num_steps = 8"):
-        PPOSettings(num_steps=8, segment_length=3)
+        PPOSettings(scheme="brax", num_steps=8, segment_length=3)
     with pytest.raises(ValueError, match="norm_adv_batch"):
-        PPOSettings(num_steps=8, segment_length=4, norm_adv_batch=True)
+        PPOSettings(scheme="brax", num_steps=8, segment_length=4, norm_adv_batch=True)
+    PPOSettings(num_steps=8, segment_length=3)  # the cleanrl scheme reads no segment length
 
 
 @pytest.mark.slow

@@ -1,4 +1,5 @@
-"""CleanRL-style PPO in JAX/Flax/optax, the whole update jitted and sharded over all devices."""
+"""PPO in JAX/Flax/optax by scheme (CleanRL's or Brax's, joshua/train/ppo/schemes/), the whole update jitted
+and sharded over all devices."""
 
 from joshua.train.ppo.gae import compute_gae
 from joshua.train.ppo.networks import ActorCritic, Normalizer
