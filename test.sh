@@ -12,4 +12,7 @@ if ! command -v chromium >/dev/null 2>&1 && command -v apt-get >/dev/null 2>&1 &
     || echo "[bootstrap] chromium not installed: the browser test will be skipped" >&2
 fi
 export MUJOCO_GL="${MUJOCO_GL:-egl}" PYOPENGL_PLATFORM="${PYOPENGL_PLATFORM:-egl}"
-exec "$ROOT/.venv/bin/python" -m pytest "$@"
+# Test files run in parallel, one per core (at most 4: each worker holds its own JAX/torch, ~2-3 GiB);
+# a file stays on one worker so its module fixtures are built once. `-n 0` runs serially.
+workers="$(nproc)"; [ "$workers" -gt 4 ] && workers=4
+exec "$ROOT/.venv/bin/python" -m pytest -n "$workers" --dist loadfile "$@"

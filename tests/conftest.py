@@ -21,7 +21,13 @@ os.environ.setdefault("HF_HUB_OFFLINE", "1")
 os.environ.setdefault("TRANSFORMERS_OFFLINE", "1")
 os.environ.setdefault("HF_DATASETS_OFFLINE", "1")
 os.environ.setdefault("MUJOCO_GL", "egl")
-os.environ.setdefault("ROS_DOMAIN_ID", str(random.Random(os.getpid()).randint(1, 100)))
+os.environ.setdefault("ROS_DOMAIN_ID", str(random.Random(os.getpid()).randint(1, 80)))
+# pytest-xdist workers inherit the controller's domain: each takes its own next to it, so two
+# workers' nodes (same topic names) never see each other.
+if os.environ.get("PYTEST_XDIST_WORKER", "").startswith("gw"):
+    _base = int(os.environ.get("JOSHUA_TEST_DOMAIN", os.environ["ROS_DOMAIN_ID"]))
+    os.environ["ROS_DOMAIN_ID"] = str(_base + 1 + int(os.environ["PYTEST_XDIST_WORKER"][2:]))
+os.environ.setdefault("JOSHUA_TEST_DOMAIN", os.environ["ROS_DOMAIN_ID"])
 os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
 os.environ.setdefault("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp")
 # One JAX compilation cache for the whole session, the train.py subprocesses included: tests that
