@@ -174,11 +174,11 @@ def train_run(name: str, args: argparse.Namespace, out: Path) -> dict[str, Any]:
         overrides += [f"tracking.uri=sqlite:///{(out / 'mlflow.db').resolve()}", "tracking.experiment=bench_isaac",
                       f"tracking.run_name={name}"]
     if args.smoke:
-        overrides += ["backend.num_envs=8", "backend.num_steps=8", "backend.num_minibatches=2",
-                      "backend.update_epochs=2", "ai.training.task.episode_length=24",
-                      "backend.total_timesteps=192"]
+        overrides += ["algo.num_envs=8", "algo.num_steps=8", "algo.num_minibatches=2",
+                      "algo.update_epochs=2", "ai.training.task.episode_length=24",
+                      "algo.total_timesteps=192"]
     else:
-        overrides.append("backend.total_timesteps=10000000000")   # the wall budget ends it
+        overrides.append("algo.total_timesteps=10000000000")   # the wall budget ends it
     overrides += list(filter(None, args.train_overrides.split(",")))
     config = compose_system_config("train", overrides)
     with make_tracker(config) as inner:
@@ -283,7 +283,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--eval-envs", type=int, default=16)
     parser.add_argument("--train-overrides", default="",
                         help="comma list of overrides for every training run, e.g. "
-                             "backend.num_envs=256,backend.num_minibatches=8 for a CPU run")
+                             "algo.num_envs=256,algo.num_minibatches=8 for a CPU run")
     parser.add_argument("--video-steps", type=int, default=300)
     parser.add_argument("--no-video", dest="video", action="store_false")
     parser.add_argument("--no-throughput", dest="throughput", action="store_false")

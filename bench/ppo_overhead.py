@@ -175,7 +175,7 @@ def bench_setup(smoke: bool, envs: int = 0):
 
     envs, steps = (16, 10) if smoke else (envs or SHARED["num_envs"], SHARED["our_unroll"])
     overrides = ours_overrides("ant", envs, steps, envs * steps, 1, 0, 0, Path("/tmp/ppo_overhead_runs"), shared=True)
-    config = compose_system_config("train", overrides + (["backend.num_minibatches=4"] if smoke else []))
+    config = compose_system_config("train", overrides + (["algo.num_minibatches=4"] if smoke else []))
     return make_env(config.ai.training.task), ppo_settings(config.ai.training.ppo), envs, steps
 
 

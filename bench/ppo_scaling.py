@@ -53,7 +53,7 @@ def child_overrides(args: argparse.Namespace) -> list[str]:
     if args.cpu_smoke:
         ov = ours_overrides("ant", 8 * n, 8, 10**9, 2, 0, args.budget_s, Path(args.runs) / f"{args.mode}_{n}",
                             shared=True)
-        ov += ["backend.num_minibatches=2", "backend.hidden_sizes=[32,32]", "ai.training.task.episode_length=20"]
+        ov += ["algo.num_minibatches=2", "algo.hidden_sizes=[32,32]", "ai.training.task.episode_length=20"]
     else:
         ov = ours_overrides("ant", ENVS_PER_GPU * n, SHARED["our_unroll"], 10**10, args.log_interval, 0,
                             args.budget_s, Path(args.runs) / f"{args.mode}_{n}", shared=True)

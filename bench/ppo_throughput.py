@@ -237,10 +237,10 @@ def ours_overrides(task: str, num_envs: int, unroll: int, total: int, log_interv
                    budget_s: float, out_dir: Path, shared: bool) -> list[str]:
     ov = [
         f"task={task}",
-        f"backend.num_envs={num_envs}",
-        f"backend.num_steps={unroll}",
-        f"backend.total_timesteps={total}",
-        f"backend.eval_envs={eval_envs}",
+        f"algo.num_envs={num_envs}",
+        f"algo.num_steps={unroll}",
+        f"algo.total_timesteps={total}",
+        f"algo.eval_envs={eval_envs}",
         f"ai.training.log_interval={log_interval}",
         "ai.training.save_interval=0",
         "tracking=none",   # the bench measures training, not a tracking store
@@ -249,17 +249,17 @@ def ours_overrides(task: str, num_envs: int, unroll: int, total: int, log_interv
     ]
     if shared:
         ov += [
-            f"backend.learning_rate={SHARED['learning_rate']}",
-            f"backend.gamma={SHARED['gamma']}",
-            f"backend.gae_lambda={SHARED['gae_lambda']}",
-            f"backend.clip_coef={SHARED['clip']}",
-            f"backend.ent_coef={SHARED['entropy']}",
-            f"backend.reward_scale={SHARED['reward_scale']}",
-            f"backend.update_epochs={SHARED['epochs']}",
-            f"backend.num_minibatches={SHARED['minibatches']}",
-            f"backend.activation={SHARED['activation']}",
-            "backend.max_grad_norm=0",
-            "backend.init_log_std=-0.37",   # ≈ Brax's initial scale softplus(0) + 0.001
+            f"algo.learning_rate={SHARED['learning_rate']}",
+            f"algo.gamma={SHARED['gamma']}",
+            f"algo.gae_lambda={SHARED['gae_lambda']}",
+            f"algo.clip_coef={SHARED['clip']}",
+            f"algo.ent_coef={SHARED['entropy']}",
+            f"algo.reward_scale={SHARED['reward_scale']}",
+            f"algo.update_epochs={SHARED['epochs']}",
+            f"algo.num_minibatches={SHARED['minibatches']}",
+            f"algo.activation={SHARED['activation']}",
+            "algo.max_grad_norm=0",
+            "algo.init_log_std=-0.37",   # ≈ Brax's initial scale softplus(0) + 0.001
         ]
     return ov
 
@@ -641,7 +641,7 @@ def main(argv: list[str] | None = None) -> int:
             ov = ours_overrides("ant", n_envs, unroll, 2 * per_update if smoke else args.ant_steps, log_interval,
                                 8 if smoke else 128, args.ant_budget, runs / name, shared=True)
             if smoke:
-                ov += [f"backend.num_minibatches={minibatches}", "ai.training.task.episode_length=20"]
+                ov += [f"algo.num_minibatches={minibatches}", "ai.training.task.episode_length=20"]
             ov += [*form_best, f"seed={seed}"]
             results[name] = {"overrides": extra, **run_ours(ov + list(filter(None, extra.split(","))))}
             dump(with_plots=True)
@@ -670,7 +670,7 @@ def main(argv: list[str] | None = None) -> int:
         ov = ours_overrides(task, envs, t_unroll, 2 * envs * t_unroll if smoke else 200_000_000,
                             1 if smoke else args.task_log_interval, 8 if smoke else 128, budget,
                             runs / f"ours_{task}", shared=False)
-        ov += [f"backend.num_minibatches={4 if smoke else 32}"]
+        ov += [f"algo.num_minibatches={4 if smoke else 32}"]
         try:
             results[f"ours_{task}"] = run_ours(ov)
         except Exception as err:  # noqa: BLE001

@@ -29,7 +29,7 @@ from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
 UPDATE = 64 * 16  # env steps per update of TINY
-TINY = ["task=reach", "backend.num_envs=64", "backend.num_steps=16", "backend.num_minibatches=4",
+TINY = ["task=reach", "algo.num_envs=64", "algo.num_steps=16", "algo.num_minibatches=4",
         "ai.training.task.episode_length=16", "ai.training.task.physics_substeps=5", "ai.training.log_interval=1",
         "tracking=none"]
 SECRET = "wJalrXUtnFEMI-K7MDENG-bPxRfiCYEXAMPLEKEY"
@@ -128,26 +128,26 @@ def gamma_zero(workdir: Path, ctx: dict) -> Outcome:
 
 
 SETTINGS = [
-    override_case("total_timesteps_0", ["backend.total_timesteps=0"], r"total_timesteps = 0: out of range; allowed >= 1"),
-    override_case("num_envs_0", ["backend.num_envs=0"], r"num_envs = 0: out of range; allowed >= 1"),
-    override_case("gamma_1.5", ["backend.gamma=1.5"], r"gamma = 1.5: out of range; allowed \[0, 1\]"),
-    override_case("negative_lr", ["backend.learning_rate=-3e-4"], r"learning_rate = -0.0003: out of range; allowed > 0"),
-    override_case("clip_coef_-1", ["backend.clip_coef=-1"], r"clip_coef = -1.0: out of range; allowed > 0"),
-    override_case("nan_lambda", ["backend.gae_lambda=nan"], r"gae_lambda = nan: expected a finite number"),
-    override_case("activation_relux", ["backend.activation=relux"], r"activation 'relux': allowed relu, .* \(did you mean \"relu\"\?\)"),
-    override_case("minibatches_7", ["backend.num_minibatches=7"], r"num_minibatches = 7 must divide .* = 1024"),
-    override_case("segment_5", ["backend.scheme=brax", "backend.segment_length=5"],
+    override_case("total_timesteps_0", ["algo.total_timesteps=0"], r"total_timesteps = 0: out of range; allowed >= 1"),
+    override_case("num_envs_0", ["algo.num_envs=0"], r"num_envs = 0: out of range; allowed >= 1"),
+    override_case("gamma_1.5", ["algo.gamma=1.5"], r"gamma = 1.5: out of range; allowed \[0, 1\]"),
+    override_case("negative_lr", ["algo.learning_rate=-3e-4"], r"learning_rate = -0.0003: out of range; allowed > 0"),
+    override_case("clip_coef_-1", ["algo.clip_coef=-1"], r"clip_coef = -1.0: out of range; allowed > 0"),
+    override_case("nan_lambda", ["algo.gae_lambda=nan"], r"gae_lambda = nan: expected a finite number"),
+    override_case("activation_relux", ["algo.activation=relux"], r"activation 'relux': allowed relu, .* \(did you mean \"relu\"\?\)"),
+    override_case("minibatches_7", ["algo.num_minibatches=7"], r"num_minibatches = 7 must divide .* = 1024"),
+    override_case("segment_5", ["algo.scheme=brax", "algo.segment_length=5"],
                   r"segment_length = 5 must divide num_steps = 16"),
-    override_case("envs_vs_devices", ["backend.num_envs=63", "backend.num_minibatches=1"],
+    override_case("envs_vs_devices", ["algo.num_envs=63", "algo.num_minibatches=1"],
                   r"num_envs = 63 must be divisible by the 2 devices",
                   env={"XLA_FLAGS": "--xla_force_host_platform_device_count=2", "JAX_PLATFORMS": "cpu"}),
-    override_case("adaptive_and_anneal", ["backend.lr_schedule=adaptive", "backend.anneal_lr=true"],
+    override_case("adaptive_and_anneal", ["algo.lr_schedule=adaptive", "algo.anneal_lr=true"],
                   r"anneal_lr and lr_schedule 'adaptive' exclude each other"),
     override_case("backend_brax", ["ai.training.backend=brax"], r"backend = 'brax'.*allowed: mjx, isaac, lerobot"),
     pbtxt_case("operation_mode_7", 'operation_mode: 7\nrun { name: "m" }\n', r"operation_mode .*allowed: AI_INFERENCE"),
     pbtxt_case("ppo_typo", 'operation_mode: TRAINING\nai { training { task { name: "reach" } ppo { gama: 0.9 } } }\n',
                r'unknown field "gama" in PPOConfig \(did you mean "gamma"\?\)'),
-    Case("settings", "gamma_0_is_a_value", "backend.gamma=0 (the base run)", gamma_zero,
+    Case("settings", "gamma_0_is_a_value", "algo.gamma=0 (the base run)", gamma_zero,
          lambda o: o.exit_code == 0 and "has gamma: 0" in o.outcome, "exit 0, gamma 0 trained and written as 0"),
 ]
 
@@ -176,7 +176,7 @@ def resume_case(name: str, bad: str, damage: Callable[[Path], Path], check, expe
         copy = workdir / "copy"
         shutil.copytree(ctx["base"], copy)
         source = damage(copy)
-        code, out, secs = run("train.py", *TINY, f"backend.total_timesteps={3 * UPDATE}", f"resume={source}",
+        code, out, secs = run("train.py", *TINY, f"algo.total_timesteps={3 * UPDATE}", f"resume={source}",
                               *extra(copy), f"hydra.run.dir={workdir / 'resumed'}", cwd=workdir)
         if code == 0:
             said = grep(out, r"(cannot load \S+|names step_\S+, which is missing or incomplete)")
@@ -218,13 +218,13 @@ def tmp_leftover(workdir: Path, ctx: dict) -> Outcome:
     leftover = run_dir / "checkpoints" / ".tmp_step_000000009999_4242"
     leftover.mkdir()
     (leftover / "state.msgpack").write_bytes(b"half a save")
-    code, out, secs = run("train.py", *TINY, f"backend.total_timesteps={3 * UPDATE}", f"resume={run_dir}",
+    code, out, secs = run("train.py", *TINY, f"algo.total_timesteps={3 * UPDATE}", f"resume={run_dir}",
                           f"ai.training.output_dir={run_dir}", f"hydra.run.dir={workdir / 'h'}", cwd=workdir)
     left = sorted(p.name for p in (run_dir / "checkpoints").glob(".tmp_*"))
     return Outcome(f"continued in place; .tmp_* left: {left or 'none'}", code, secs)
 
 
-PICK_PLACE = [{"task=reach": "task=pick_place", "backend.num_steps=16": "backend.num_steps=20"}.get(o, o) for o in TINY]
+PICK_PLACE = [{"task=reach": "task=pick_place", "algo.num_steps=16": "algo.num_steps=20"}.get(o, o) for o in TINY]
 
 
 def other_task(workdir: Path, ctx: dict) -> Outcome:
@@ -234,7 +234,7 @@ def other_task(workdir: Path, ctx: dict) -> Outcome:
 
 
 def other_network(workdir: Path, ctx: dict) -> Outcome:
-    code, out, secs = run("train.py", *TINY, "backend.hidden_sizes=[32,32]", f"resume={ctx['base']}",
+    code, out, secs = run("train.py", *TINY, "algo.hidden_sizes=[32,32]", f"resume={ctx['base']}",
                           f"hydra.run.dir={workdir / 'r'}", cwd=workdir)
     return Outcome(first_error(out), code, secs)
 
@@ -251,8 +251,8 @@ RESUME = [
          lambda o: o.exit_code == 0 and "left: none" in o.outcome, "exit 0, the next save removes it"),
     Case("resume", "reach_into_pick_place", "resume a reach run with task=pick_place", other_task,
          *refused(r"does not fit this run; it has task 'reach' \(this run: 'pick_place'\), observation_size")),
-    Case("resume", "other_hidden_sizes", "resume with backend.hidden_sizes=[32,32]", other_network,
-         *refused(r"backend.hidden_sizes=\[256, 256\], this run has \[32, 32\]")),
+    Case("resume", "other_hidden_sizes", "resume with algo.hidden_sizes=[32,32]", other_network,
+         *refused(r"algo.hidden_sizes=\[256, 256\], this run has \[32, 32\]")),
 ]
 
 
@@ -316,7 +316,7 @@ RUN_DIR = [
 
 
 def secret_in_options(workdir: Path, ctx: dict) -> Outcome:
-    code, out, secs = run("train.py", *[o for o in TINY if o != "tracking=none"], f"backend.total_timesteps={UPDATE}",
+    code, out, secs = run("train.py", *[o for o in TINY if o != "tracking=none"], f"algo.total_timesteps={UPDATE}",
                           f"tracking.uri=sqlite:///{workdir / 'mlflow.db'}", f"+ai.data_store.storage.options.secret={SECRET}",
                           "+ai.data_store.storage.options.key=AKIAIOSFODNN7EXAMPLE", f"hydra.run.dir={workdir / 'run'}",
                           cwd=workdir)
@@ -339,8 +339,8 @@ CASES: list[Case] = SETTINGS + PATHS + RESUME + RUN_DIR + SECRETS
 def make_base(root: Path) -> tuple[Path, int]:
     """The shared tiny run: 2 updates, a checkpoint after each, gamma 0."""
     base = root / "base"
-    code, out, _ = run("train.py", *TINY, f"backend.total_timesteps={2 * UPDATE}", "ai.training.save_interval=1",
-                       "backend.gamma=0", f"hydra.run.dir={base}", cwd=root)
+    code, out, _ = run("train.py", *TINY, f"algo.total_timesteps={2 * UPDATE}", "ai.training.save_interval=1",
+                       "algo.gamma=0", f"hydra.run.dir={base}", cwd=root)
     if code != 0:
         raise SystemExit(f"the base run failed (exit {code}):\n{out[-3000:]}")
     return base, code

@@ -25,9 +25,9 @@ from joshua.train.trainer import run_training
 def run(task: str, num_envs: int, updates: int, tracking: list[str], out: Path) -> tuple[float, object]:
     steps = 16
     config = compose_system_config("train", [
-        f"task={task}", f"backend.num_envs={num_envs}", f"backend.num_steps={steps}",
-        f"backend.total_timesteps={num_envs * steps * updates}", "backend.num_minibatches=4",
-        "backend.update_epochs=2", "ai.training.log_interval=1", f"ai.training.save_interval={updates}",
+        f"task={task}", f"algo.num_envs={num_envs}", f"algo.num_steps={steps}",
+        f"algo.total_timesteps={num_envs * steps * updates}", "algo.num_minibatches=4",
+        "algo.update_epochs=2", "ai.training.log_interval=1", f"ai.training.save_interval={updates}",
         f"ai.training.output_dir={out}", *tracking,
     ])
     start = time.perf_counter()

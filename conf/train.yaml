@@ -1,18 +1,20 @@
 # Entry config of train.py: `python train.py task=ant backend=mjx`, `task=reach
-# backend.learning_rate=3e-4`, `resume=<run dir>`, `seed=1`, `viewer=live`; `-m` sweeps these.
-# `task`, `backend`, `seed`, `resume` and `viewer` are command-line aliases (listed in _aliases_),
+# algo.learning_rate=3e-4`, `algo=rsl_rl`, `resume=<run dir>`, `seed=1`, `viewer=live`; `-m` sweeps
+# these. `algo`, `seed`, `resume` and `viewer` are command-line aliases (listed in _aliases_),
 # interpolated into ai.training below and dropped before the SystemConfig is compiled.
 defaults:
   - robot: sim_arm
   - task: ant          # conf/task/*.yaml, package ai.training.task
-  - backend: mjx       # conf/backend/*.yaml: PPO hyperparameters under `backend`
+  - algo: ppo          # conf/algo/*.yaml (ppo | rsl_rl): PPO hyperparameters under `algo`
+  - backend: mjx       # conf/backend/*.yaml: the trainer, mjx | lerobot (isaac: mjx + algo=rsl_rl + Isaac Lab tasks)
   - tracking: mlflow   # conf/tracking/*.yaml (mlflow | none), under `tracking`, copied to ai.tracking
   - optional task_port: ${backend}_${task}   # conf/task_port/: backend=isaac task=ant → the Isaac Lab Ant port
+  - optional algo_task: ${algo}_${task}      # conf/algo_task/: an algo's settings for one task (ppo_pick_place)
   - _self_
   - experiment: null       # conf/experiment/*.yaml: `# @package _global_` overrides of a whole setup
   - hparams_search: null   # conf/hparams_search/*.yaml: Optuna sweeps (`-m hparams_search=reach_optuna`)
 
-_aliases_: [backend, seed, resume, viewer, tracking, policy, dataset]   # policy, dataset: backend=lerobot
+_aliases_: [algo, seed, resume, viewer, tracking, policy, dataset]   # policy, dataset: backend=lerobot
 seed: 0
 resume: ""             # a run dir (or checkpoint dir) to continue from
 viewer: none           # none | video (mp4 every video_interval updates + at the end) | live
@@ -22,7 +24,7 @@ operation_mode: TRAINING
 ai:
   tracking: ${tracking}
   training:
-    ppo: ${backend}
+    ppo: ${oc.select:algo,null}   # backend=lerobot has no algo
     seed: ${seed}
     resume: ${resume}
     viewer: ${viewer}
@@ -40,6 +42,8 @@ run:
 
 hydra:
   callbacks:
+    moved_keys:     # a sweep parameter under a renamed key fails before the first job
+      _target_: joshua.config.sweep_check.MovedKeysCheck
     mlflow_sweep:   # a multirun is one MLflow parent run with a nested run per job
       _target_: joshua.tracking.hydra_callback.MlflowSweepCallback
   job:

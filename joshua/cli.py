@@ -37,6 +37,7 @@ from joshua.config.paths import (
     fresh_run_dir,
     holds_run,
 )
+from joshua.config.removed import check_overrides
 from joshua.config.secrets import redact_yaml_files, secret_fields
 from joshua.proto import joshua_pb2
 
@@ -329,6 +330,11 @@ def _hydra_main(config_name: str) -> int:
     if taken and "-m" not in sys.argv and "--multirun" not in sys.argv:
         print(f"config error: {taken}", file=sys.stderr)
         return 2
+    try:  # a renamed key (backend.learning_rate): Hydra's own error would only say it is not in the config
+        check_overrides(sys.argv[1:])
+    except ConfigError as err:
+        print(f"config error: {err}", file=sys.stderr)
+        return 2
 
     register_resolvers()
     result: dict[str, object] = {}
@@ -392,7 +398,7 @@ _USAGE = {
               "docs/ros.md, docs/config.md"),
     "train": ("train.py", "Train a policy (PPO on MJX by default; backend=lerobot fine-tunes LeRobot policies).",
               ["python train.py experiment=reach_quick              # CPU-sized reach, a few minutes",
-               "python train.py task=reach backend.learning_rate=3e-4 seed=1",
+               "python train.py task=reach algo.learning_rate=3e-4 seed=1",
                "python train.py --config outputs/train_reach/<run>/system_config.pbtxt resume=outputs/..."],
               "docs/training.md, docs/lerobot_finetune.md, docs/tracking.md"),
     "record": ("record.py", "Record teleoperated episodes from a robot into a dataset.",

@@ -4,10 +4,11 @@
 #   python train.py backend=lerobot policy=smolvla dataset.root=<dataset folder> [policy.path=<checkpoint>]
 #   python train.py backend=lerobot policy=act dataset.root=<dir> dataset.val_episodes=[0] ai.training.lerobot.steps=5000
 # `policy` (conf/policy/*.yaml) and `dataset` are command-line aliases copied into ai.training.lerobot.
-# `backend` is null: for backend=mjx/isaac that key holds PPO's hyperparameters, which train.yaml
-# copies into ai.training.ppo; a fine-tune has none. There is no task either (the data is the task).
+# No `algo`: a fine-tune has no PPO hyperparameters (ai.training.ppo stays unset). There is no task
+# either (the data is the task).
 defaults:
   - /policy: smolvla
+  - override /algo: null
 
 ai:
   training:
@@ -27,8 +28,6 @@ ai:
       device: auto            # cuda where visible, else cpu
       amp: false              # bfloat16 autocast on CUDA
       rename_map: {}          # dataset key → checkpoint key, e.g. {observation.images.front: observation.images.camera1}
-
-backend: null
 
 dataset:
   root: ""              # the dataset folder (holds meta/info.json), e.g. what record.py wrote

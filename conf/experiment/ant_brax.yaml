@@ -10,7 +10,7 @@
 defaults:
   - override /task: ant
 
-backend:
+algo:
   num_envs: 2048
   num_steps: 80
   total_timesteps: 50000000

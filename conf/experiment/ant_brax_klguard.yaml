@@ -9,7 +9,7 @@ defaults:
   - ant_brax
   - _self_
 
-backend:
+algo:
   lr_schedule: adaptive
   desired_kl: 0.05
   min_learning_rate: 3.0e-5

@@ -5,7 +5,7 @@
 defaults:
   - override /task: reach
 
-backend:
+algo:
   num_envs: 64
   num_steps: 16
   total_timesteps: 100000

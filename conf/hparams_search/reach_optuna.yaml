@@ -15,6 +15,6 @@ hydra:
     sampler:
       seed: 0
     params:
-      backend.learning_rate: tag(log, interval(1e-4, 3e-3))
-      backend.ent_coef: interval(0.0, 0.01)
-      backend.gae_lambda: choice(0.9, 0.95, 0.98)
+      algo.learning_rate: tag(log, interval(1e-4, 3e-3))
+      algo.ent_coef: interval(0.0, 0.01)
+      algo.gae_lambda: choice(0.9, 0.95, 0.98)

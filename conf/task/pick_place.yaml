@@ -6,7 +6,7 @@
 # action is absolute (−1 closed, +1 open). Rewards follow MuJoCo Playground's PandaPickCube in
 # shape (written here): reach the box; once the gripper has reached it (the `reached` latch),
 # bring the box to the goal; a bonus while it is there; fingers on the table cost.
-# PPO settings for this task: conf/task_port/mjx_pick_place.yaml.
+# PPO settings for this task (algo=ppo): conf/algo_task/ppo_pick_place.yaml.
 name: pick_place
 mjcf: joshua/envs/assets/sim_arm.xml
 control_dt: 0.04

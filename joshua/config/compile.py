@@ -17,7 +17,7 @@ from google.protobuf.descriptor import Descriptor, EnumDescriptor, FieldDescript
 from google.protobuf.message import Message
 
 from joshua.config.errors import ConfigError
-from joshua.config.removed import removed_field_error
+from joshua.config.removed import MOVED_KEYS, moved_key_error, removed_field_error
 from joshua.proto import joshua_pb2
 
 # Hydra's key for a class path; stored in the proto field `target` of the same message.
@@ -172,10 +172,15 @@ def compile_config(cfg: Any) -> joshua_pb2.SystemConfig:
     else:
         data = dict(cfg)
     data.pop("hydra", None)
-    # Top-level command-line aliases (e.g. train.yaml's `seed`, `resume`, `backend`): their values
+    # Top-level command-line aliases (e.g. train.yaml's `seed`, `resume`, `algo`): their values
     # were interpolated into SystemConfig fields above, so the alias keys themselves are dropped.
     for alias in data.pop(ALIASES_KEY, None) or []:
         data.pop(alias, None)
+    for old in MOVED_KEYS:  # e.g. an experiment YAML that still sets `backend: {learning_rate: ...}`
+        if old in data:
+            value = data[old]
+            sub = next(iter(value), "<key>") if isinstance(value, Mapping) and value else "<key>"
+            raise moved_key_error(f"{old}.{sub}")
     return dict_to_message(data, joshua_pb2.SystemConfig())
 
 

@@ -7,6 +7,7 @@ from pathlib import Path
 from omegaconf import DictConfig, OmegaConf
 
 from joshua.config.compile import compile_config
+from joshua.config.removed import check_overrides
 from joshua.config.validate import finalize
 from joshua.proto import joshua_pb2
 
@@ -24,6 +25,7 @@ def compose(config_name: str, overrides: list[str] | None = None) -> DictConfig:
     from hydra import compose as hydra_compose
     from hydra import initialize_config_dir
 
+    check_overrides(list(overrides or []))
     register_resolvers()
     with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
         return hydra_compose(config_name=config_name, overrides=list(overrides or []))

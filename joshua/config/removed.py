@@ -1,9 +1,10 @@
 """Settings that no longer exist, with what each did and what replaces it.
 
-A config written before a setting was removed (a Hydra YAML, a `+backend.x=...` override or a saved
+A config written before a setting was removed (a Hydra YAML, a `+algo.x=...` override or a saved
 `system_config.pbtxt`) fails with a `ConfigError` that says so, instead of protobuf's bare "no field
 named". The proto keeps each removed field's number and name `reserved`; a test keeps that list and
-this table equal.
+this table equal. A Hydra key that was renamed (`MOVED_KEYS`) fails the same way, naming the new key,
+from the command line (`check_overrides`), a sweep's parameters or a YAML file (`moved_key_error`).
 """
 
 from __future__ import annotations
@@ -29,18 +30,46 @@ REMOVED_FIELDS: dict[str, dict[str, str]] = {
         ),
         "advantage_form": (
             "it chose the policy advantage, gae or Brax's vtrace. The scheme sets it now: scheme: cleanrl "
-            "uses gae, scheme: brax uses vtrace; set backend.scheme instead"
+            "uses gae, scheme: brax uses vtrace; set algo.scheme instead"
         ),
         "policy_distribution": (
             "it chose the policy, CleanRL's Gaussian or Brax's tanh_normal. The scheme sets it now: "
-            "scheme: cleanrl is the Gaussian, scheme: brax the tanh-normal; set backend.scheme instead"
+            "scheme: cleanrl is the Gaussian, scheme: brax the tanh-normal; set algo.scheme instead"
         ),
         "network_init": (
             "it chose the initial weights, orthogonal or Brax's lecun_uniform. The scheme sets them now: "
-            "scheme: cleanrl is orthogonal, scheme: brax lecun_uniform; set backend.scheme instead"
+            "scheme: cleanrl is orthogonal, scheme: brax lecun_uniform; set algo.scheme instead"
         ),
     },
 }
+
+
+# Top-level Hydra keys that were renamed, old → (new, why); the keys under them kept their names.
+MOVED_KEYS: dict[str, tuple[str, str]] = {
+    "backend": ("algo", "the PPO hyperparameters moved from `backend` to `algo` (algo=ppo | rsl_rl); "
+                        "`backend` picks the trainer (backend=mjx | lerobot)"),
+}
+
+
+def moved_key_error(key: str, where: str = "") -> ConfigError | None:
+    """The error for a dotted Hydra key under a renamed top-level key (`backend.learning_rate`), or
+    None. A bare `backend` (the group choice, `backend=mjx`) is no moved key."""
+    head, dot, rest = key.lstrip("+~").partition(".")
+    if not dot or head not in MOVED_KEYS:
+        return None
+    new, why = MOVED_KEYS[head]
+    return ConfigError(f"{where}{head}.{rest}: {why}; write {new}.{rest}")
+
+
+def check_overrides(overrides: list[str], where: str = "") -> None:
+    """Hydra overrides (`key=value`, `+key=value`, sweeps `key=a,b`) that name a moved key: ConfigError.
+    Checked before Hydra composes, whose own error would only say the key is not in the config."""
+    for override in overrides:
+        if override.startswith("-"):
+            continue
+        error = moved_key_error(override.split("=", 1)[0], where)
+        if error is not None:
+            raise error
 
 
 def removed_field_error(message_name: str, field: str, where: str) -> ConfigError | None:

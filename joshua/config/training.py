@@ -19,7 +19,9 @@ from joshua.config.errors import ConfigError
 from joshua.proto import joshua_pb2
 
 PPO_PATH = "ai.training.ppo"
-BACKENDS = ("mjx", "isaac", "lerobot")  # isaac: rsl_rl-style PPO settings on the same MJX trainer
+# The trainers. isaac: the MJX trainer, as runs of `backend=isaac` recorded it before that became an
+# alias of backend=mjx algo=rsl_rl (conf/backend/isaac.yaml); their system_config.pbtxt still loads.
+BACKENDS = ("mjx", "isaac", "lerobot")
 PPO_BACKENDS = ("mjx", "isaac")
 VIEWERS = ("none", "video", "live")
 
@@ -196,7 +198,7 @@ def check_scheme_options(ppo: joshua_pb2.PPOConfig, path: str = PPO_PATH) -> Non
     for name, owner in SCHEME_OPTIONS.items():
         if owner != scheme and ppo.HasField(name):
             raise ConfigError(f"{path}.{name} is an option of scheme {owner!r}, and this run's scheme is "
-                              f"{scheme!r}: set scheme {owner!r} (backend.scheme={owner}) or delete {name}")
+                              f"{scheme!r}: set scheme {owner!r} (algo.scheme={owner}) or delete {name}")
 
 
 def ppo_values_from_message(ppo: joshua_pb2.PPOConfig, cls: type = PPOValues) -> Any:
@@ -287,7 +289,7 @@ def defaults_table() -> str:
             allowed_text = str(allowed) + (" (each)" if f.name == "hidden_sizes" else "")
         default = list(f.default) if isinstance(f.default, tuple) else f.default
         default_text = str(default).lower() if isinstance(default, bool) else f"{default}"
-        lines.append(f"| `backend.{f.name}` | {default_text} | {allowed_text} | {f.metadata['doc']} |")
+        lines.append(f"| `algo.{f.name}` | {default_text} | {allowed_text} | {f.metadata['doc']} |")
     for name, (default, allowed) in TRAINING_DEFAULTS.items():
         lines.append(f"| `ai.training.{name}` | {default} | {allowed} | |")
     for name, (default, allowed) in LEROBOT_DEFAULTS.items():

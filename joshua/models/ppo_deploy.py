@@ -48,7 +48,7 @@ def jax_device(device: str) -> jax.Device:
 
 
 def saved_normalizer(state: dict[str, Any], metadata: dict[str, Any]) -> Normalizer:
-    """The normaliser a checkpoint holds, clipping as its run did (`backend.obs_clip`; checkpoints
+    """The normaliser a checkpoint holds, clipping as its run did (`algo.obs_clip`; checkpoints
     older than that setting clipped at CleanRL's bound)."""
     norm = state["normalizer"]
     clip = observation_clip(float(metadata.get("ppo", {}).get("obs_clip", CLEANRL_OBS_CLIP)))

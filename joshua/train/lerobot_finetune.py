@@ -73,7 +73,7 @@ def fit_workers(requested: int, cores: int | None = None) -> int:
     cores = usable_cores() if cores is None else cores
     fitted = min(int(requested), max(cores - 1, 0))
     if fitted != requested:
-        log.info("backend.num_workers %d → %d DataLoader worker(s): this machine lets the run use %d CPU "
+        log.info("ai.training.lerobot.num_workers %d → %d DataLoader worker(s): this machine lets the run use %d CPU "
                  "core(s), and training itself needs one", requested, fitted, cores)
     return fitted
 

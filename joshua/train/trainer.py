@@ -124,7 +124,7 @@ def check_resumable(metadata: dict[str, Any], cfg, resume: str, env=None) -> Non
         if name == "policy_distribution":
             scheme = next((s for s, (distribution, _) in SCHEME_POLICY.items() if distribution == was), "?")
             raise ConfigError(f"ai.training.resume={resume}: the checkpoint's policy is {was!r} (scheme {scheme!r}), "
-                              f"this run's is {now!r} (scheme {cfg.scheme!r}); set backend.scheme={scheme} to "
+                              f"this run's is {now!r} (scheme {cfg.scheme!r}); set algo.scheme={scheme} to "
                               "resume it")
         raise ConfigError(f"ai.training.resume={resume}: the checkpoint was trained with backend.{name}="
                           f"{was!r}, this run has {now!r}; set backend.{name} to the checkpoint's value "
@@ -416,7 +416,7 @@ def warn_if_gpu_sized_on_cpu(cfg) -> bool:
         return False
     log.warning("JAX sees only a CPU, and this run is sized for a GPU (%d envs, %s env steps); for a "
                 "run of minutes on a CPU use `python train.py experiment=reach_quick` (or lower "
-                "backend.num_envs / backend.total_timesteps)", cfg.num_envs, f"{cfg.total_timesteps:,}")
+                "algo.num_envs / algo.total_timesteps)", cfg.num_envs, f"{cfg.total_timesteps:,}")
     return True
 
 

@@ -28,9 +28,9 @@ def test_the_proto_reserves_exactly_the_removed_fields():
     ("stacked_trunks", "The stacked MLP (the default) is now the only layout"),
     ("flat_params", "The flat vector (the default) is now the only form"),
     ("recompute_advantages", "scheme: brax recomputes them per minibatch"),
-    ("advantage_form", "scheme: cleanrl uses gae, scheme: brax uses vtrace; set backend.scheme instead"),
-    ("policy_distribution", "scheme: brax the tanh-normal; set backend.scheme instead"),
-    ("network_init", "scheme: brax lecun_uniform; set backend.scheme instead"),
+    ("advantage_form", "scheme: cleanrl uses gae, scheme: brax uses vtrace; set algo.scheme instead"),
+    ("policy_distribution", "scheme: brax the tanh-normal; set algo.scheme instead"),
+    ("network_init", "scheme: brax lecun_uniform; set algo.scheme instead"),
 ])
 def test_an_old_config_setting_a_removed_field_names_it(field, kept):
     text = f"operation_mode: TRAINING\nai {{\n  training {{\n    ppo {{\n      {field}: true\n    }}\n  }}\n}}\n"
@@ -40,7 +40,7 @@ def test_an_old_config_setting_a_removed_field_names_it(field, kept):
     assert message.startswith("old/system_config.pbtxt:5:") and f"the setting {field!r} was removed" in message
     assert kept in message and "Delete it from the config" in message
     with pytest.raises(ConfigError, match=rf"ai\.training\.ppo\.{field}: the setting '{field}' was removed"):
-        compose_system_config("train", ["task=reach", f"+backend.{field}=false"])
+        compose_system_config("train", ["task=reach", f"+algo.{field}=false"])
 
 
 def test_the_removed_solver_option_names_itself():

@@ -52,10 +52,10 @@ def test_out_of_range_values_name_the_field_and_the_range(ppo, message):
 
 
 def test_the_yaml_declares_no_default():
-    """conf/backend/mjx.yaml lists the keys (so `backend.x=` needs no `+`) but every value is null."""
-    backend = yaml.safe_load((CONF_DIR / "backend" / "mjx.yaml").read_text())["backend"]
-    assert set(backend) == {f.name for f in fields(PPOValues)}
-    assert all(value is None for value in backend.values())
+    """conf/algo/ppo.yaml lists the keys (so `algo.x=` needs no `+`) but every value is null."""
+    algo = yaml.safe_load((CONF_DIR / "algo" / "ppo.yaml").read_text())["algo"]
+    assert set(algo) == {f.name for f in fields(PPOValues)}
+    assert all(value is None for value in algo.values())
 
 
 def test_presets_resolve_the_values_they_always_had():

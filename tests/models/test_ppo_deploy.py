@@ -100,10 +100,10 @@ def reach_env():
 
 
 LAYOUTS = {
-    "gaussian": ["backend.activation=elu"],                     # CleanRL's Gaussian policy, separate trunks
-    "tanh_normal": ["backend.scheme=brax", "backend.activation=swish"],   # Brax's tanh-normal, lecun_uniform
-    "shared": ["backend.shared_backbone=true", "backend.activation=gelu", "backend.hidden_sizes=[32,16,8]",
-               "backend.init_log_std=-0.5", "backend.obs_clip=-1"],
+    "gaussian": ["algo.activation=elu"],                     # CleanRL's Gaussian policy, separate trunks
+    "tanh_normal": ["algo.scheme=brax", "algo.activation=swish"],   # Brax's tanh-normal, lecun_uniform
+    "shared": ["algo.shared_backbone=true", "algo.activation=gelu", "algo.hidden_sizes=[32,16,8]",
+               "algo.init_log_std=-0.5", "algo.obs_clip=-1"],
 }
 
 

@@ -15,8 +15,8 @@ from mlflow import MlflowClient
 from joshua.tracking.mlflow_tracker import EXPERIMENT_KIND, EXPERIMENT_KIND_TAG, RUN_ID_FILE
 from tests.conftest import REPO_ROOT
 
-TINY = ["task=reach", "backend.num_envs=4", "backend.num_steps=8", "backend.total_timesteps=64",
-        "backend.num_minibatches=2", "backend.update_epochs=1", "backend.eval_envs=2",
+TINY = ["task=reach", "algo.num_envs=4", "algo.num_steps=8", "algo.total_timesteps=64",
+        "algo.num_minibatches=2", "algo.update_epochs=1", "algo.eval_envs=2",
         "ai.training.log_interval=1", "tracking.experiment=newcomer"]
 
 
@@ -34,9 +34,9 @@ def runs(tmp_path_factory):
     """A two-job sweep over the learning rate, then a run resuming its first job."""
     work = tmp_path_factory.mktemp("newcomer")
     uri = f"sqlite:///{work / 'mlflow.db'}"
-    train(["-m", *TINY, "backend.learning_rate=1e-3,3e-4", f"tracking.uri={uri}",
+    train(["-m", *TINY, "algo.learning_rate=1e-3,3e-4", f"tracking.uri={uri}",
            f"hydra.sweep.dir={work / 'multirun'}"], work)
-    train([*TINY, "backend.total_timesteps=128", f"resume={work / 'multirun' / '0'}", f"tracking.uri={uri}",
+    train([*TINY, "algo.total_timesteps=128", f"resume={work / 'multirun' / '0'}", f"tracking.uri={uri}",
            f"hydra.run.dir={work / 'resumed'}"], work)
     client = MlflowClient(uri)
     experiment = client.get_experiment_by_name("newcomer")
@@ -67,7 +67,7 @@ def test_best_and_last_checkpoints_are_both_logged_named(runs):
 def test_run_names_say_what_ran(runs):
     _, _, found, _ = runs
     names = sorted(r.info.run_name for r in found if r.data.tags.get("sweep") != "true")
-    assert names == ["reach mjx #0 backend.learning_rate=0.001", "reach mjx #1 backend.learning_rate=0.0003",
+    assert names == ["reach mjx #0 algo.learning_rate=0.001", "reach mjx #1 algo.learning_rate=0.0003",
                      "reach mjx resumed"], names
     assert not any(r.info.run_name.startswith("train_reach") for r in found)
 

@@ -20,11 +20,11 @@ from tests.conftest import REPO_ROOT
 # The smallest real PPO run: reach, 4 envs, 2 updates of 8 steps (the compile dominates).
 TINY = [
     "task=reach",
-    "backend.num_envs=4",
-    "backend.num_steps=8",
-    "backend.total_timesteps=64",
-    "backend.num_minibatches=2",
-    "backend.update_epochs=1",
+    "algo.num_envs=4",
+    "algo.num_steps=8",
+    "algo.total_timesteps=64",
+    "algo.num_minibatches=2",
+    "algo.update_epochs=1",
     "ai.training.log_interval=1",
 ]
 CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
@@ -182,7 +182,7 @@ def test_ctrl_c_marks_the_run_killed(tmp_path):
             # and Python then installs no KeyboardInterrupt handler: the child puts it back itself
             # (a preexec_fn would force a fork of this multithreaded, JAX-holding process).
             [sys.executable, "-c", RUN_WITH_CTRL_C, str(REPO_ROOT / "train.py"), *TINY,
-             "backend.total_timesteps=100000000", f"tracking.uri={uri}", "tracking.experiment=kill_test"],
+             "algo.total_timesteps=100000000", f"tracking.uri={uri}", "tracking.experiment=kill_test"],
             cwd=tmp_path, stdout=log_file, stderr=subprocess.STDOUT, text=True,
             env={**os.environ, "PYTHONPATH": str(REPO_ROOT)},
         )
@@ -214,7 +214,7 @@ def test_optuna_sweeper_runs_and_reads_the_objective(tmp_path):
     )
     assert result.returncode == 0, result.stderr[-5000:]
     best = (tmp_path / "multirun" / "optimization_results.yaml").read_text()
-    assert "best_value" in best and "backend.learning_rate" in best
+    assert "best_value" in best and "algo.learning_rate" in best
 
 
 @pytest.mark.parametrize(("launcher", "target"), [

@@ -12,7 +12,7 @@ from pathlib import Path
 import pytest
 
 REPO_ROOT = Path(__file__).resolve().parents[2]
-TINY = ["task=reach", "backend.num_envs=64", "backend.num_steps=16", "backend.num_minibatches=4",
+TINY = ["task=reach", "algo.num_envs=64", "algo.num_steps=16", "algo.num_minibatches=4",
         "ai.training.task.episode_length=16", "ai.training.task.physics_substeps=5", "ai.training.log_interval=1",
         "tracking=none"]
 
@@ -33,18 +33,18 @@ def config_error(proc: subprocess.CompletedProcess) -> str:
 
 
 @pytest.mark.parametrize(("override", "expected"), [
-    ("backend.total_timesteps=0", "ai.training.ppo.total_timesteps = 0: out of range; allowed >= 1"),
-    ("backend.num_envs=0", "ai.training.ppo.num_envs = 0: out of range; allowed >= 1"),
-    ("backend.learning_rate=-3e-4", "ai.training.ppo.learning_rate = -0.0003: out of range; allowed > 0"),
-    ("backend.gamma=1.5", "ai.training.ppo.gamma = 1.5: out of range; allowed [0, 1]"),
-    ("backend.clip_coef=-1", "ai.training.ppo.clip_coef = -1.0: out of range; allowed > 0"),
-    ("backend.gae_lambda=nan", "ai.training.ppo.gae_lambda = nan: expected a finite number"),
-    ("backend.activation=relux", 'ai.training.ppo.activation \'relux\': allowed relu, tanh, elu, swish, gelu '
+    ("algo.total_timesteps=0", "ai.training.ppo.total_timesteps = 0: out of range; allowed >= 1"),
+    ("algo.num_envs=0", "ai.training.ppo.num_envs = 0: out of range; allowed >= 1"),
+    ("algo.learning_rate=-3e-4", "ai.training.ppo.learning_rate = -0.0003: out of range; allowed > 0"),
+    ("algo.gamma=1.5", "ai.training.ppo.gamma = 1.5: out of range; allowed [0, 1]"),
+    ("algo.clip_coef=-1", "ai.training.ppo.clip_coef = -1.0: out of range; allowed > 0"),
+    ("algo.gae_lambda=nan", "ai.training.ppo.gae_lambda = nan: expected a finite number"),
+    ("algo.activation=relux", 'ai.training.ppo.activation \'relux\': allowed relu, tanh, elu, swish, gelu '
                                  '(did you mean "relu"?)'),
-    ("backend.num_minibatches=7", "ai.training.ppo.num_minibatches = 7 must divide num_envs × num_steps = 1024"),
-    ("backend.scheme=brax backend.segment_length=5", "ai.training.ppo.segment_length = 5 must divide num_steps = 16"),
-    ("backend.segment_length=4", "ai.training.ppo.segment_length is an option of scheme 'brax', and this run's "
-                                 "scheme is 'cleanrl': set scheme 'brax' (backend.scheme=brax) or delete"),
+    ("algo.num_minibatches=7", "ai.training.ppo.num_minibatches = 7 must divide num_envs × num_steps = 1024"),
+    ("algo.scheme=brax algo.segment_length=5", "ai.training.ppo.segment_length = 5 must divide num_steps = 16"),
+    ("algo.segment_length=4", "ai.training.ppo.segment_length is an option of scheme 'brax', and this run's "
+                                 "scheme is 'cleanrl': set scheme 'brax' (algo.scheme=brax) or delete"),
     ("ai.training.log_interval=0", "ai.training.log_interval = 0: out of range; allowed >= 1"),
 ])
 def test_out_of_range_training_settings_exit_2_naming_the_field(tmp_path, override, expected):
@@ -61,7 +61,7 @@ def test_zero_is_a_value_and_unset_is_the_default(tmp_path):
     from joshua.config import load_pbtxt
 
     pbtxt = tmp_path / "gamma0.pbtxt"
-    proc = run("train.py", *TINY, "backend.gamma=0", "backend.total_timesteps=1024", f"hydra.run.dir={tmp_path / 'a'}",
+    proc = run("train.py", *TINY, "algo.gamma=0", "algo.total_timesteps=1024", f"hydra.run.dir={tmp_path / 'a'}",
                cwd=tmp_path, timeout=300)
     assert proc.returncode == 0, proc.stderr[-3000:]
     written = load_pbtxt(tmp_path / "a" / "system_config.pbtxt")
@@ -75,7 +75,7 @@ def test_zero_is_a_value_and_unset_is_the_default(tmp_path):
 
 
 def test_num_envs_not_divisible_by_the_devices_exit_2(tmp_path):
-    line = config_error(run("train.py", *TINY, "backend.num_envs=63", "backend.num_minibatches=1",
+    line = config_error(run("train.py", *TINY, "algo.num_envs=63", "algo.num_minibatches=1",
                             f"hydra.run.dir={tmp_path / 'run'}", cwd=tmp_path, timeout=300,
                             env={"XLA_FLAGS": "--xla_force_host_platform_device_count=2", "JAX_PLATFORMS": "cpu"}))
     assert "ai.training.ppo.num_envs = 63 must be divisible by the 2 devices" in line

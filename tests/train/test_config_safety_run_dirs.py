@@ -26,7 +26,7 @@ def snapshot(folder: Path) -> dict[str, str]:
 @pytest.fixture(scope="module")
 def first_run(tmp_path_factory) -> Path:
     root = tmp_path_factory.mktemp("rundirs")
-    proc = run("train.py", *TINY, f"backend.total_timesteps={UPDATE}", f"hydra.run.dir={root / 'first'}", cwd=root,
+    proc = run("train.py", *TINY, f"algo.total_timesteps={UPDATE}", f"hydra.run.dir={root / 'first'}", cwd=root,
                timeout=300)
     assert proc.returncode == 0, proc.stderr[-3000:]
     return root / "first"

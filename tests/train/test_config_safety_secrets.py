@@ -32,7 +32,7 @@ def files_containing(root: Path, needles: list[str]) -> list[str]:
 @pytest.mark.slow
 def test_no_credential_reaches_any_written_file(tmp_path):
     store = tmp_path / "mlflow.db"
-    proc = run("train.py", *[o for o in TINY if o != "tracking=none"], "backend.total_timesteps=1024",
+    proc = run("train.py", *[o for o in TINY if o != "tracking=none"], "algo.total_timesteps=1024",
                f"tracking.uri=sqlite:///{store}", *SECRET_OPTIONS, f"hydra.run.dir={tmp_path / 'run'}",
                cwd=tmp_path, timeout=300)
     assert proc.returncode == 0, proc.stderr[-3000:]

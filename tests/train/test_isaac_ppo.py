@@ -67,7 +67,7 @@ def test_isaac_backend_is_rsl_rl_ant_settings():
         PPOSettings(lr_schedule="adaptive", anneal_lr=True)
 
 
-TINY = ["backend.num_envs=8", "backend.num_steps=8", "backend.num_minibatches=2", "backend.update_epochs=2",
+TINY = ["algo.num_envs=8", "algo.num_steps=8", "algo.num_minibatches=2", "algo.update_epochs=2",
         "ai.training.task.episode_length=12", "ai.training.log_interval=1", "ai.training.save_interval=0",
         "tracking=none"]
 
@@ -76,7 +76,7 @@ TINY = ["backend.num_envs=8", "backend.num_steps=8", "backend.num_minibatches=2"
 @pytest.mark.parametrize("backend,task", [("isaac", "ant"), ("isaac", "trileg"), ("mjx", "isaac_ant"), ("mjx", "trileg")])
 def test_short_training_run(backend, task, tmp_path):
     config = compose_system_config("train", TINY + [f"backend={backend}", f"task={task}",
-                                                    "backend.total_timesteps=192", f"ai.training.output_dir={tmp_path}"])
+                                                    "algo.total_timesteps=192", f"ai.training.output_dir={tmp_path}"])
     result = run_training(config)
     assert result.env_steps == 192 and len(result.history) == 3
     expected_task = "trileg" if task == "trileg" else "isaac_ant"
@@ -97,7 +97,7 @@ def test_short_training_run(backend, task, tmp_path):
         saved = float(np.asarray(state["opt_state"]["hyperparams"]["learning_rate"]))
         assert saved == pytest.approx(lrs[-1], rel=1e-6)
         resumed = run_training(compose_system_config("train", TINY + [
-            f"backend={backend}", f"task={task}", "backend.total_timesteps=256",
+            f"backend={backend}", f"task={task}", "algo.total_timesteps=256",
             f"ai.training.output_dir={tmp_path / 'resumed'}", f"resume={tmp_path}"]))
         assert resumed.env_steps == 256
         ratio = resumed.history[0]["learning_rate"] / saved

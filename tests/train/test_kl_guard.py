@@ -34,8 +34,8 @@ def test_the_guard_cuts_the_rate_on_a_kl_spike_in_braxs_scheme(tmp_path):
     moved since the rollout): the rate falls ÷1.5 per minibatch step from 3e-4 to the 3e-5 floor, and
     only by that rule."""
     config = compose_system_config("train", [
-        "experiment=ant_brax_klguard", "backend.desired_kl=1e-6", "backend.num_envs=8", "backend.num_steps=10",
-        "backend.num_minibatches=2", "backend.update_epochs=2", "backend.total_timesteps=240",
+        "experiment=ant_brax_klguard", "algo.desired_kl=1e-6", "algo.num_envs=8", "algo.num_steps=10",
+        "algo.num_minibatches=2", "algo.update_epochs=2", "algo.total_timesteps=240",
         "ai.training.task.episode_length=20", "ai.training.log_interval=1", "ai.training.save_interval=0",
         "tracking=none", f"ai.training.output_dir={tmp_path}"])
     result = run_training(config)

@@ -1,5 +1,5 @@
 """A tiny pick_place run on the CPU improves its return: the task's terms, latches and PPO settings
-(conf/task_port/mjx_pick_place.yaml) train end to end; the 20M-step figures are a GPU bench."""
+(conf/algo_task/ppo_pick_place.yaml) train end to end; the 20M-step figures are a GPU bench."""
 
 from __future__ import annotations
 
@@ -16,8 +16,8 @@ def test_tiny_pick_place_run_improves_return(tmp_path):
     updates = 16
     config = compose_system_config("train", [
         "task=pick_place", "tracking=none", f"ai.training.output_dir={tmp_path}",
-        "backend.num_envs=64", "backend.num_steps=20", "backend.num_minibatches=4", "backend.update_epochs=4",
-        f"backend.total_timesteps={64 * 20 * updates}", "backend.eval_envs=0",
+        "algo.num_envs=64", "algo.num_steps=20", "algo.num_minibatches=4", "algo.update_epochs=4",
+        f"algo.total_timesteps={64 * 20 * updates}", "algo.eval_envs=0",
         "ai.training.task.episode_length=20", "ai.training.log_interval=1",
     ])
     assert config.ai.training.ppo.segment_length == 10 and config.ai.training.ppo.gamma == pytest.approx(0.97)

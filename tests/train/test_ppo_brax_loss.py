@@ -132,7 +132,7 @@ def test_the_brax_replica_is_a_set_of_overrides_and_an_experiment():
     from joshua.config.compose import compose_system_config
     from joshua.train.trainer import ppo_settings
 
-    replica = ["backend.scheme=brax", "backend.segment_length=5", "+backend.adam_eps=1e-8"]
+    replica = ["algo.scheme=brax", "algo.segment_length=5", "+algo.adam_eps=1e-8"]
     cfg = ppo_settings(compose_system_config("train", ["task=ant", *replica]).ai.training.ppo)
     assert (cfg.segment_length, cfg.policy_distribution, cfg.network_init) == (5, "tanh_normal", "lecun_uniform")
     assert cfg.adam_eps == 1e-8 and cfg.scheme == "brax" and cfg.squash

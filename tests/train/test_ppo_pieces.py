@@ -103,7 +103,7 @@ def test_normalizer_matches_numpy():
 
 
 def test_observation_clip_is_cleanrls_or_none():
-    """Normalised observations clip at ±10 (CleanRL) by default; backend.obs_clip < 0 leaves them
+    """Normalised observations clip at ±10 (CleanRL) by default; algo.obs_clip < 0 leaves them
     unclipped (Brax's PPO), through updates, jit and the train state built from the settings."""
     from joshua.config.compose import compose_system_config
     from joshua.envs import make_env
@@ -115,7 +115,7 @@ def test_observation_clip_is_cleanrls_or_none():
     clipped, unclipped = Normalizer.create(2).update(data), Normalizer.create(2, math.inf).update(data)
     np.testing.assert_allclose(clipped(outlier), [[10.0, -10.0]])
     assert float(jnp.abs(jax.jit(lambda norm, x: norm(x))(unclipped, outlier)).min()) > 40
-    for overrides, clip in (([], 10.0), (["backend.obs_clip=-1"], math.inf)):
+    for overrides, clip in (([], 10.0), (["algo.obs_clip=-1"], math.inf)):
         training = compose_system_config("train", ["task=reach", *overrides]).ai.training
         assert init_train_state(make_env(training.task), ppo_settings(training.ppo), 0).normalizer.clip == clip
 

@@ -23,7 +23,7 @@ def step_dir(run_dir: Path, updates: int) -> Path:
 @pytest.fixture(scope="module")
 def two_checkpoints(tmp_path_factory) -> Path:
     root = tmp_path_factory.mktemp("resume")
-    proc = run("train.py", *TINY, f"backend.total_timesteps={2 * UPDATE}", "ai.training.save_interval=1",
+    proc = run("train.py", *TINY, f"algo.total_timesteps={2 * UPDATE}", "ai.training.save_interval=1",
                f"hydra.run.dir={root / 'run'}", cwd=root, timeout=300)
     assert proc.returncode == 0, proc.stderr[-3000:]
     assert step_dir(root / "run", 1).is_dir() and step_dir(root / "run", 2).is_dir()
@@ -31,7 +31,7 @@ def two_checkpoints(tmp_path_factory) -> Path:
 
 
 def resume(source: Path, tmp_path: Path, *extra: str):
-    return run("train.py", *TINY, f"backend.total_timesteps={3 * UPDATE}", f"resume={source}",
+    return run("train.py", *TINY, f"algo.total_timesteps={3 * UPDATE}", f"resume={source}",
                f"hydra.run.dir={tmp_path / 'resumed'}", *extra, cwd=tmp_path, timeout=300)
 
 
@@ -70,7 +70,7 @@ def test_latest_pointing_at_a_deleted_step_falls_back_and_leftover_tmp_is_cleane
     leftover = run_dir / "checkpoints" / ".tmp_step_000000009999_4242"  # what a save killed mid-write leaves
     leftover.mkdir()
     (leftover / "state.msgpack").write_bytes(b"half")
-    proc = run("train.py", *TINY, f"backend.total_timesteps={2 * UPDATE}", f"resume={run_dir}",
+    proc = run("train.py", *TINY, f"algo.total_timesteps={2 * UPDATE}", f"resume={run_dir}",
                f"ai.training.output_dir={run_dir}", f"hydra.run.dir={tmp_path / 'h'}", cwd=tmp_path, timeout=300)
     assert proc.returncode == 0, proc.stderr[-3000:]
     log = " ".join((proc.stdout + proc.stderr).split())
@@ -81,7 +81,7 @@ def test_latest_pointing_at_a_deleted_step_falls_back_and_leftover_tmp_is_cleane
 
 def test_reach_checkpoint_into_pick_place_names_what_differs(two_checkpoints, tmp_path):
     # pick_place's preset cuts the unroll into 10-step segments: a 20-step unroll keeps that legal
-    pick_place = [{"task=reach": "task=pick_place", "backend.num_steps=16": "backend.num_steps=20"}.get(o, o) for o in TINY]
+    pick_place = [{"task=reach": "task=pick_place", "algo.num_steps=16": "algo.num_steps=20"}.get(o, o) for o in TINY]
     line = config_error(run("train.py", *pick_place,
                             f"resume={two_checkpoints}", f"hydra.run.dir={tmp_path / 'pp'}", cwd=tmp_path,
                             timeout=300))

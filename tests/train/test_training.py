@@ -26,8 +26,8 @@ pytestmark = pytest.mark.slow
 REPO_ROOT = Path(__file__).resolve().parents[2]
 
 # 64 envs × 16 steps per update; 16-step episodes, so every update ends one episode per env.
-TINY = ["task=reach", "backend.num_envs=64", "backend.num_steps=16", "backend.num_minibatches=4",
-        "backend.update_epochs=4", "backend.learning_rate=1e-3", "ai.training.task.episode_length=16",
+TINY = ["task=reach", "algo.num_envs=64", "algo.num_steps=16", "algo.num_minibatches=4",
+        "algo.update_epochs=4", "algo.learning_rate=1e-3", "ai.training.task.episode_length=16",
         "ai.training.task.physics_substeps=5", "ai.training.log_interval=1", "ai.training.save_interval=10",
         "tracking=none"]
 
@@ -35,8 +35,8 @@ TINY = ["task=reach", "backend.num_envs=64", "backend.num_steps=16", "backend.nu
 @pytest.fixture(scope="module")
 def first_run(tmp_path_factory):
     out = tmp_path_factory.mktemp("reach_run")
-    config = compose_system_config("train", TINY + [f"backend.total_timesteps={64 * 16 * 30}",
-                                                     f"ai.training.output_dir={out}", "backend.eval_envs=8"])
+    config = compose_system_config("train", TINY + [f"algo.total_timesteps={64 * 16 * 30}",
+                                                     f"ai.training.output_dir={out}", "algo.eval_envs=8"])
     return run_training(config), out
 
 
@@ -116,14 +116,14 @@ def test_reach_policy_drives_the_sim_robot_over_ros(first_run, tmp_path):
 def test_resume_names_a_setting_that_changes_the_saved_layout(first_run, tmp_path):
     _, out = first_run
     config = compose_system_config("train", TINY + [f"ai.training.output_dir={tmp_path}", f"resume={out}",
-                                                     "backend.activation=tanh"])
-    with pytest.raises(ConfigError, match=r"backend\.activation='relu', this run has 'tanh'"):
+                                                     "algo.activation=tanh"])
+    with pytest.raises(ConfigError, match=r"algo\.activation='relu', this run has 'tanh'"):
         run_training(config)
 
 
 def test_resume_continues_step_count_and_curve(first_run, tmp_path):
     result, out = first_run
-    config = compose_system_config("train", TINY + [f"backend.total_timesteps={64 * 16 * 34}",
+    config = compose_system_config("train", TINY + [f"algo.total_timesteps={64 * 16 * 34}",
                                                      f"ai.training.output_dir={tmp_path}", f"resume={out}",
                                                      "viewer=video"])
     resumed = run_training(config)
@@ -151,7 +151,7 @@ def test_a_killed_run_resumes_from_its_last_checkpoint(tmp_path):
     with open(tmp_path / "train.log", "w") as log_file:   # a file, not a pipe nobody reads
         process = subprocess.Popen(
             [sys.executable, str(REPO_ROOT / "train.py"), *TINY, "ai.training.save_interval=2",
-             f"backend.total_timesteps={per_update * 100_000}", f"ai.training.output_dir={run_dir}"],
+             f"algo.total_timesteps={per_update * 100_000}", f"ai.training.output_dir={run_dir}"],
             cwd=tmp_path, stdout=log_file, stderr=subprocess.STDOUT)
     latest = run_dir / "checkpoints" / "latest"
     deadline = time.monotonic() + 300
@@ -169,7 +169,7 @@ def test_a_killed_run_resumes_from_its_last_checkpoint(tmp_path):
     assert ckpt.find_checkpoint(run_dir) == saved
 
     resumed = run_training(compose_system_config("train", TINY + [
-        f"backend.total_timesteps={saved_steps + 2 * per_update}", f"ai.training.output_dir={tmp_path / 'resumed'}",
+        f"algo.total_timesteps={saved_steps + 2 * per_update}", f"ai.training.output_dir={tmp_path / 'resumed'}",
         f"resume={run_dir}"]))
     assert [h["env_steps"] for h in resumed.history] == [saved_steps + per_update, saved_steps + 2 * per_update]
     meta = json.loads((Path(resumed.checkpoint) / "metadata.json").read_text())

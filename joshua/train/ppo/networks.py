@@ -149,7 +149,7 @@ CLEANRL_OBS_CLIP = _names.CLEANRL_OBS_CLIP
 
 
 def observation_clip(obs_clip: float) -> float:
-    """The bound that the `backend.obs_clip` setting means: itself, or inf (no clipping) when ≤ 0
+    """The bound that the `algo.obs_clip` setting means: itself, or inf (no clipping) when ≤ 0
     (the config turns an unset 0 into the default before this). Training and the deployed policy
     both read the setting through this."""
     return obs_clip if obs_clip > 0 else math.inf

@@ -1,10 +1,10 @@
 # @package _global_
-# PPO settings for `task=pick_place` (picked by train.yaml's `task_port: ${backend}_${task}`):
+# algo=ppo's settings for `task=pick_place` (picked by train.yaml's `algo_task: ${algo}_${task}`):
 # Brax's PPO scheme (10-step segments, vtrace advantage, tanh-normal policy) with MuJoCo
 # Playground's published PandaPickCube hyperparameters: γ 0.97, unroll 10, 8 updates per batch,
 # lr 1e-3, entropy 2e-2, gradient clip 1, 2048 envs × 512 × 32 minibatches, 20M steps. Command-line
-# `backend.*` overrides still win.
-backend:
+# `algo.*` overrides still win.
+algo:
   num_envs: 2048
   num_steps: 80
   total_timesteps: 20000000
