@@ -282,6 +282,12 @@ def test_infer_end_to_end_against_the_simulated_robot(checkpoint):
             "run.max_cycles=3",
             "ai.model.enable_control=true",
             "+ai.data_store.metadata.task=pick up the red cube",
+            # The path, not the latency: on the suite's busy 2-core box a tiny-SmolVLA call on the CPU
+            # takes up to ~1.6 s, which the 0.5 s freshness guard, the 1 s deadline and the 2 s chunk
+            # age rightly refuse (tests/ros/test_safety_node.py holds them to their defaults).
+            "ai.model.max_input_age_ms=5000",
+            "+ai.model.model_deadline_ms=10000",
+            "ai.model.max_chunk_age_ms=10000",
         ],
     )
     stats = run_node(config)
