@@ -91,10 +91,11 @@ def reach_env():
     return make_env(config.ai.training.task)
 
 
-def params_after_two_updates(env, cfg: PPOSettings, seed: int = 0):
-    """The parameters after two updates from `seed` on one device (finite losses checked)."""
+def params_after_two_updates(env, cfg: PPOSettings, seed: int = 0, update=None):
+    """The parameters after two updates from `seed` on one device (finite losses checked). `update`:
+    one made by `make_update(env, cfg, one-device mesh)` already, so several seeds compile it once."""
     mesh = make_mesh(jax.devices()[:1])
-    update = make_update(env, cfg, mesh)
+    update = update or make_update(env, cfg, mesh)
     ts = replicate(init_train_state(env, cfg, seed), mesh)
     es = reset_envs(env, jax.random.PRNGKey(3 + seed), cfg.num_envs, mesh)
     for _ in range(2):
@@ -151,8 +152,9 @@ def test_seeds_in_one_vmapped_update_are_the_separate_runs(reach_env):
     cfg = PPOSettings(num_envs=8, num_steps=8, update_epochs=2, num_minibatches=2, hidden_sizes=(16, 16),
                       learning_rate=1e-2, gamma=0.97, ent_coef=0.01)
     seeds = [0, 5]
-    alone = [params_after_two_updates(reach_env, cfg, seed) for seed in seeds]
     mesh = make_mesh(jax.devices()[:1])
+    one_seed = make_update(reach_env, cfg, mesh)  # the seed is in the state: one program serves both
+    alone = [params_after_two_updates(reach_env, cfg, seed, one_seed) for seed in seeds]
     update = make_update(reach_env, cfg, mesh, seeds=len(seeds))
     ts = replicate(init_train_states(reach_env, cfg, seeds), mesh)
     es = reset_envs(reach_env, jnp.stack([jax.random.PRNGKey(3 + seed) for seed in seeds]), cfg.num_envs, mesh)
