@@ -31,10 +31,12 @@ def train(args: list[str], cwd: Path) -> subprocess.CompletedProcess:
 
 @pytest.fixture(scope="module")
 def runs(tmp_path_factory):
-    """A two-job sweep over the learning rate, then a run resuming its first job."""
+    """A two-job sweep over the seed, then a run resuming its first job. The seed is a value the
+    compiled update takes, where the learning rate is a constant of it: all three runs load one
+    compiled program (the session's JAX cache) instead of compiling one per learning rate."""
     work = tmp_path_factory.mktemp("newcomer")
     uri = f"sqlite:///{work / 'mlflow.db'}"
-    train(["-m", *TINY, "algo.learning_rate=1e-3,3e-4", f"tracking.uri={uri}",
+    train(["-m", *TINY, "seed=0,1", f"tracking.uri={uri}",
            f"hydra.sweep.dir={work / 'multirun'}"], work)
     train([*TINY, "algo.total_timesteps=128", f"resume={work / 'multirun' / '0'}", f"tracking.uri={uri}",
            f"hydra.run.dir={work / 'resumed'}"], work)
@@ -67,8 +69,7 @@ def test_best_and_last_checkpoints_are_both_logged_named(runs):
 def test_run_names_say_what_ran(runs):
     _, _, found, _ = runs
     names = sorted(r.info.run_name for r in found if r.data.tags.get("sweep") != "true")
-    assert names == ["reach mjx #0 algo.learning_rate=0.001", "reach mjx #1 algo.learning_rate=0.0003",
-                     "reach mjx resumed"], names
+    assert names == ["reach mjx #0 seed=0", "reach mjx #1 seed=1", "reach mjx resumed"], names
     assert not any(r.info.run_name.startswith("train_reach") for r in found)
 
 
