@@ -126,8 +126,8 @@ def check_resumable(metadata: dict[str, Any], cfg, resume: str, env=None) -> Non
             raise ConfigError(f"ai.training.resume={resume}: the checkpoint's policy is {was!r} (scheme {scheme!r}), "
                               f"this run's is {now!r} (scheme {cfg.scheme!r}); set algo.scheme={scheme} to "
                               "resume it")
-        raise ConfigError(f"ai.training.resume={resume}: the checkpoint was trained with backend.{name}="
-                          f"{was!r}, this run has {now!r}; set backend.{name} to the checkpoint's value "
+        raise ConfigError(f"ai.training.resume={resume}: the checkpoint was trained with algo.{name}="
+                          f"{was!r}, this run has {now!r}; set algo.{name} to the checkpoint's value "
                           f"to resume it")
 
 
