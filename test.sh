@@ -14,5 +14,10 @@ fi
 export MUJOCO_GL="${MUJOCO_GL:-egl}" PYOPENGL_PLATFORM="${PYOPENGL_PLATFORM:-egl}"
 # Test files run in parallel, one per core (at most 4: each worker holds its own JAX/torch, ~2-3 GiB);
 # a file stays on one worker so its module fixtures are built once. `-n 0` runs serially.
-workers="$(nproc)"; [ "$workers" -gt 4 ] && workers=4
+workers="$(nproc)"
+# a container's CPU quota can be below the cores nproc sees
+if read -r quota period 2>/dev/null < /sys/fs/cgroup/cpu.max && [ "$quota" != max ]; then
+  cap=$(( (quota + period - 1) / period )); [ "$cap" -lt "$workers" ] && workers="$cap"
+fi
+[ "$workers" -gt 4 ] && workers=4
 exec "$ROOT/.venv/bin/python" -m pytest -n "$workers" --dist loadfile "$@"
