@@ -103,25 +103,31 @@ def strip_part(args: argparse.Namespace) -> None:
     from joshua.ros.sim_robot import VIDEO_PREROLL_S
 
     summary = json.loads((args.eval / "eval_summary.json").read_text())
+    start = VIDEO_PREROLL_S
+    for episode in summary["per_episode"]:
+        if episode["success"]:
+            break
+        start += float(episode["t"])
+    else:
+        raise SystemExit(f"{args.eval}: no successful episode")
+    last = start + float(episode["time_to_success_s"]) + 0.2
     with av.open(str(args.eval / "sim_front.mp4")) as video:
         stream = video.streams.video[0]
         fps = float(stream.average_rate or 30)
-        frames = [f.to_ndarray(format="rgb24") for f in video.decode(stream)]
-    start = VIDEO_PREROLL_S
-    for episode in summary["per_episode"]:
-        end = start + float(episode["t"])
-        if end * fps > len(frames):
-            break
-        if episode["success"]:
-            last = start + float(episode["time_to_success_s"]) + 0.2
-            picks = np.linspace(start * fps, min(last * fps, len(frames) - 1), args.frames).round().astype(int)
-            args.png.parent.mkdir(parents=True, exist_ok=True)
-            Image.fromarray(np.concatenate([frames[i] for i in picks], axis=1)).save(args.png)
-            log.info("episode %d (seed %d): placed after %.2f s; strip %s", episode["episode"], episode["seed"],
-                     episode["time_to_success_s"], args.png)
-            return
-        start = end
-    raise SystemExit(f"{args.eval}: no successful episode within the {len(frames) / fps:.0f} s of video")
+        picks = np.linspace(start * fps, last * fps, args.frames).round().astype(int)
+        frames: dict[int, np.ndarray] = {}
+        for i, frame in enumerate(video.decode(stream)):  # decoded up to the placement only
+            if i in picks:
+                frames[i] = frame.to_ndarray(format="rgb24")
+            if i >= picks[-1]:
+                break
+    if len(frames) < len(set(picks.tolist())):
+        raise SystemExit(f"{args.eval}: the video ends before episode {episode['episode']}'s placement "
+                         f"({last:.1f} s; record more with ai.evaluation.videos)")
+    args.png.parent.mkdir(parents=True, exist_ok=True)
+    Image.fromarray(np.concatenate([frames[i] for i in picks], axis=1)).save(args.png)
+    log.info("episode %d (seed %d): placed after %.2f s; strip %s", episode["episode"], episode["seed"],
+             episode["time_to_success_s"], args.png)
 
 
 def main(argv: list[str] | None = None) -> None:
