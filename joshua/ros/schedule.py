@@ -133,12 +133,11 @@ class ModelWatchdog:
 
     def check(self) -> None:
         """Diagnostics thread: a model call past its deadline is reported at once, as ERROR."""
-        started, deadline = self.started, self.deadline()
-        if started is None or self.hung or time.monotonic() - started <= deadline:
+        if self.hung or not self.overdue():
             return
         self.hung = True
         self._stats.model_timeouts += 1
-        self._on_hung(f"model hung: no result within {deadline * 1e3:.0f} ms (model_deadline_ms); no commands")
+        self._on_hung(f"model hung: no result within {self.deadline() * 1e3:.0f} ms (model_deadline_ms); no commands")
 
     def finish(self) -> None:
         """At stop: a call still hung is a timeout too (if `check` had not counted it yet)."""
