@@ -36,11 +36,12 @@ os.environ.setdefault("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp")
 # XLA's defaults. Subprocesses inherit it through os.environ.
 TEST_XLA_FLAGS = "--xla_backend_optimization_level=0 --xla_llvm_disable_expensive_passes=true"
 os.environ["XLA_FLAGS"] = " ".join(filter(None, [os.environ.get("XLA_FLAGS", ""), TEST_XLA_FLAGS]))
-# One JAX compilation cache for the whole session, the train.py subprocesses included: tests that
-# build the same env and update (the tiny reach and pick_place runs) compile it once, not per test.
-if "JOSHUA_JAX_CACHE" not in os.environ:
-    os.environ["JOSHUA_JAX_CACHE"] = tempfile.mkdtemp(prefix="joshua_test_jax_cache_")
-    atexit.register(shutil.rmtree, os.environ["JOSHUA_JAX_CACHE"], True)
+# The compilation cache (pytest_configure below) keeps every program, not only those over a
+# second: the suite's small ones add up. No size bound for JAX to enforce: its eviction lists the
+# whole folder on every write, which costs more than the thousands of small programs save.
+os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", "0")
+# a full suite's programs take ~60 MB; past this (many edits' worth) the next run starts it empty
+TEST_CACHE_MAX_BYTES = 2 << 30
 # the transport the product's processes use (tests also create their own participants, first)
 transport.configure()
 
@@ -50,6 +51,35 @@ transport.configure()
 # compile in about half the sim arm's time (a cold tiny train.py run: 36 s against 59 s).
 TINY_ARM = ["task=reach", f"ai.training.task.mjcf={REPO_ROOT / 'tests' / 'assets' / 'tiny_arm.xml'}",
             "+ai.training.task.params.joints=[shoulder_pan,shoulder_lift]"]
+
+
+def pytest_configure(config):
+    """One JAX compilation cache for the suite, the train.py / eval subprocesses included, kept in
+    pytest's cache folder between runs: a program one test compiled loads for the next test and
+    for the next run of the suite, until the code or flags behind it change (JAX keys each entry on
+    the program, the flags and its own version). `pytest --cache-clear` starts it empty;
+    `-p no:cacheprovider` gives a cache for this session only."""
+    if "JOSHUA_JAX_CACHE" in os.environ:
+        return
+    if getattr(config, "cache", None) is not None:
+        folder = config.cache.mkdir("jax_compilation")
+        if not hasattr(config, "workerinput"):  # the controller, before any worker starts
+            entries = list(folder.iterdir())
+            if sum(f.stat().st_size for f in entries) > TEST_CACHE_MAX_BYTES:
+                for f in entries:
+                    f.unlink(missing_ok=True)
+        os.environ["JOSHUA_JAX_CACHE"] = str(folder)
+    else:
+        os.environ["JOSHUA_JAX_CACHE"] = tempfile.mkdtemp(prefix="joshua_test_jax_cache_")
+        atexit.register(shutil.rmtree, os.environ["JOSHUA_JAX_CACHE"], True)
+
+
+@pytest.fixture(scope="session", autouse=True)
+def session_compilation_cache():
+    """In-process compiles use the same cache as the subprocesses."""
+    from joshua.train.trainer import enable_compilation_cache
+
+    return enable_compilation_cache()
 
 
 @pytest.fixture

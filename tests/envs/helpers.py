@@ -14,7 +14,7 @@ def step_ant(overrides: list[str], steps: int, envs: int = 2, random_actions: bo
     """(env, obs, rewards (steps, envs)) after `steps` control steps of `envs` ants from seed 0's
     starts: constant 0.5 actions, or the same uniform random ones for every form."""
     env = make_env(compose_system_config("train", ["task=ant", *overrides]).ai.training.task)
-    state = jax.vmap(env.reset)(jax.random.split(jax.random.PRNGKey(0), envs))
+    state = jax.jit(jax.vmap(env.reset))(jax.random.split(jax.random.PRNGKey(0), envs))
     step = jax.jit(jax.vmap(env.step))
     rewards = []
     for i in range(steps):

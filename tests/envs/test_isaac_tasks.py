@@ -230,7 +230,7 @@ def test_trileg_asset_layout_and_passive_stand(trileg):
 def _bang_bang(env, record, envs: int = 16, steps: int = 300):
     """`record(state)` after each of `steps` vmapped steps of random ±effort-limit actions."""
     limit = env.ctx.action_limit
-    state = jax.vmap(env.reset)(jax.random.split(jax.random.PRNGKey(0), envs))
+    state = jax.jit(jax.vmap(env.reset))(jax.random.split(jax.random.PRNGKey(0), envs))
 
     def step(state, key):
         state = jax.vmap(env.step)(state, limit * jnp.sign(jax.random.normal(key, (envs, env.action_size))))

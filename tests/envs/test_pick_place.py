@@ -112,25 +112,26 @@ def _info(target, at_goal=0, reached=0.0):
 
 def test_success_means_placed_and_held_not_passed_through(pp_env):
     env, ctx = pp_env, pp_env.ctx
-    data, _ = env._start(jax.random.PRNGKey(0))
+    data, _ = jax.jit(env._start)(jax.random.PRNGKey(0))
     box = np.asarray(ctx.point(data, {}, "object"))
     need = pick_place.hold_steps(ctx)
+    update_info = jax.jit(lambda d, i: pick_place._update_info(ctx, d, i))  # one program, not one compile per op
     assert need == 13  # 0.5 s at 40 ms
     at = _info(box + [0.01, 0, 0])
     for _ in range(need - 1):
-        at = pick_place._update_info(ctx, data, at)
+        at = update_info(data, at)
     assert int(at["at_goal"]) == need - 1 and not bool(pick_place._success(ctx, data, at))
-    at = pick_place._update_info(ctx, data, at)
+    at = update_info(data, at)
     assert bool(pick_place._success(ctx, data, at))
     # leaving the goal for one step (a box carried through it) starts the count again
-    away = pick_place._update_info(ctx, data, {**at, "target": jnp.asarray(box + [0.1, 0, 0])})
+    away = update_info(data, {**at, "target": jnp.asarray(box + [0.1, 0, 0])})
     assert int(away["at_goal"]) == 0 and not bool(pick_place._success(ctx, data, away))
     # the reached latch: set once the gripper is at the box, never cleared
-    far = pick_place._update_info(ctx, data, _info(box))
+    far = update_info(data, _info(box))
     assert float(far["reached"]) == 0.0
-    near = pick_place._update_info(ctx, data.replace(site_xpos=data.site_xpos.at[:].set(jnp.asarray(box))), far)
+    near = update_info(data.replace(site_xpos=data.site_xpos.at[:].set(jnp.asarray(box))), far)
     assert float(near["reached"]) == 1.0
-    assert float(pick_place._update_info(ctx, data, near)["reached"]) == 1.0
+    assert float(update_info(data, near)["reached"]) == 1.0
 
 
 def test_gated_rewards_and_contact_penalty(pp_env):

@@ -32,7 +32,7 @@ def arm_data(reach_env):
     qpos = ctx.init_qpos.copy()
     qpos[ctx.joint_qpos[:6]] += np.array([0.3, -0.2, 0.1, 0.4, -0.3, 0.2])
     data = mjx.make_data(reach_env.model).replace(qpos=jnp.asarray(qpos, jnp.float32))
-    data = mjx.kinematics(reach_env.model, data)
+    data = jax.jit(mjx.kinematics)(reach_env.model, data)  # one program, not one compile per operation
     ref = mujoco.MjData(reach_env.mj_model)
     ref.qpos[:] = qpos
     mujoco.mj_kinematics(reach_env.mj_model, ref)

@@ -111,8 +111,9 @@ def test_segment_loss_is_braxs_ppo_loss(form):
                                             discounting=GAMMA, reward_scaling=REWARD_SCALE, gae_lambda=LAMBDA,
                                             clipping_epsilon=CLIP, normalize_advantage=True, vf_coefficient=0.5)
 
-    (loss, our_stats), grads = jax.value_and_grad(ours, has_aux=True)(params)
-    (brax_loss, metrics), brax_grads = jax.value_and_grad(theirs, has_aux=True)(as_brax(params))
+    # jitted as training runs them: one program each, not one compile per operation
+    (loss, our_stats), grads = jax.jit(jax.value_and_grad(ours, has_aux=True))(params)
+    (brax_loss, metrics), brax_grads = jax.jit(jax.value_and_grad(theirs, has_aux=True))(as_brax(params))
     assert 0.0 < float(our_stats["loss/clip_fraction"]) < 1.0  # the clipped branch is exercised
     if form == "gae":  # Brax's policy term uses its own advantage: only "vtrace" is its loss
         head, brax_head = as_brax(grads).policy["params"]["hidden_2"], brax_grads.policy["params"]["hidden_2"]

@@ -68,19 +68,21 @@ def test_segment_loss_equals_the_cleanrl_loss_on_per_segment_gae():
     batch = {"obs": obs, "bootstrap_obs": after, "action": action, "logp": gaussian_log_prob(action, mean, log_std),
              "value": value, "reward": reward, "done": done, "truncation": truncation}
     gae = partial(compute_gae, gamma=gamma, gae_lambda=lam)
-    loss, stats = segment_ppo_loss(params, net.apply, batch, gae, True, None, 0.3, False, 0.5, 0.01)
+    # jitted as training runs them: one program each, not one compile per operation
+    seg = jax.jit(lambda p: segment_ppo_loss(p, net.apply, batch, gae, True, None, 0.3, False, 0.5, 0.01))
+    loss, stats = seg(params)
 
     _, _, boot = net.apply(params, after)
     adv, target = compute_gae(reward.T, value.T, boot, done.T, truncation.T, gamma, lam)
     flat = {"obs": obs.reshape(-1, obs_size), "action": action.reshape(-1, 2), "logp": batch["logp"].ravel(),
             "value": value.ravel(), "advantage": normalize_advantages(adv.T.ravel()), "target": target.T.ravel()}
-    ref_loss, ref_stats = ppo_loss(params, net.apply, flat, 0.3, False, 0.5, 0.01)
+    ref_fn = jax.jit(lambda p: ppo_loss(p, net.apply, flat, 0.3, False, 0.5, 0.01))
+    ref_loss, ref_stats = ref_fn(params)
     assert float(loss) == pytest.approx(float(ref_loss), rel=1e-5, abs=1e-6)
     assert float(stats["loss/value"]) == pytest.approx(float(ref_stats["loss/value"]), rel=1e-5)
     # the gradient flows through the policy and the value head, never through the GAE targets
-    grads = jax.grad(lambda p: segment_ppo_loss(p, net.apply, batch, gae, True, None, 0.3, False, 0.5, 0.01)[0])(
-        params)
-    ref = jax.grad(lambda p: ppo_loss(p, net.apply, flat, 0.3, False, 0.5, 0.01)[0])(params)
+    grads = jax.jit(jax.grad(lambda p: seg(p)[0]))(params)
+    ref = jax.jit(jax.grad(lambda p: ref_fn(p)[0]))(params)
     for a, b in zip(jax.tree.leaves(grads), jax.tree.leaves(ref), strict=True):
         np.testing.assert_allclose(np.asarray(a), np.asarray(b), rtol=1e-4, atol=1e-6)
 
@@ -120,7 +122,7 @@ def test_one_segment_per_unroll_gives_the_cleanrl_update(reach_env, policy_schem
     apply_fn = owner.network(reach_env.action_size).apply
     mesh = make_mesh(jax.devices()[:1])
     ts = init_train_state(reach_env, owner, 0)
-    es = jax.vmap(reach_env.reset)(jax.random.split(jax.random.PRNGKey(3), owner.num_envs))
+    es = jax.jit(jax.vmap(reach_env.reset))(jax.random.split(jax.random.PRNGKey(3), owner.num_envs))
     es, traj = jax.jit(lambda s: collect(reach_env, apply_fn, ts.params, ts.normalizer, s, jax.random.PRNGKey(4),
                                          owner.num_steps, squash=owner.squash))(es)
 

@@ -39,13 +39,15 @@ def test_entropy_counts_the_tanh_and_pulls_saturated_means_back(tanh_net):
     action = mean + 2.5  # samples deep in the tanh's flat part
     batch = {"obs": obs, "action": action, "logp": gaussian_log_prob(action, mean, log_std), "value": value,
              "advantage": jnp.zeros(32), "target": value}
-    _, plain = ppo_loss(params, net.apply, batch, 0.3, False, 0.5, 0.01)
-    _, squashed = ppo_loss(params, net.apply, batch, 0.3, False, 0.5, 0.01, squash=True)
+    loss = jax.jit(lambda p, squash: ppo_loss(p, net.apply, batch, 0.3, False, 0.5, 0.01, squash=squash),
+                   static_argnums=1)  # one program each, not one compile per operation
+    _, plain = loss(params, False)
+    _, squashed = loss(params, True)
     assert float(plain["loss/entropy"]) == pytest.approx(float(jnp.mean(gaussian_entropy(log_std))), rel=1e-5)
     # log|d tanh/du| < 0 everywhere, far below 0 at u ≈ 2.5
     assert float(squashed["loss/entropy"]) < float(plain["loss/entropy"]) - 3 * 2.0
     # with zero advantages, the entropy bonus alone moves the means toward the tanh's linear range
-    grads = jax.grad(lambda p: ppo_loss(p, net.apply, batch, 0.3, False, 0.5, 0.01, squash=True)[0])(params)
+    grads = jax.jit(jax.grad(lambda p: loss(p, True)[0]))(params)
     stepped = jax.tree.map(lambda p, g: p - 1e-2 * g, params, grads)
     new_mean, _, _ = net.apply(stepped, obs)
     # the samples u = mean + std·ε sit near +2.5: a lower mean brings them back toward u = 0
