@@ -1,4 +1,5 @@
-"""Shared fixtures: repo paths, an isolated ROS 2 domain per test session, no hub access ever."""
+"""Shared fixtures: repo paths, an isolated ROS 2 domain per test session, no hub access ever, one JAX
+compilation cache kept between runs."""
 
 from __future__ import annotations
 
@@ -40,7 +41,7 @@ os.environ["XLA_FLAGS"] = " ".join(filter(None, [os.environ.get("XLA_FLAGS", "")
 # second: the suite's small ones add up. No size bound for JAX to enforce: its eviction lists the
 # whole folder on every write, which costs more than the thousands of small programs save.
 os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", "0")
-# a full suite's programs take ~60 MB; past this (many edits' worth) the next run starts it empty
+# a full suite's programs take ~40 MB; past this (many edits' worth) the next run starts it empty
 TEST_CACHE_MAX_BYTES = 2 << 30
 # the transport the product's processes use (tests also create their own participants, first)
 transport.configure()
@@ -63,11 +64,10 @@ def pytest_configure(config):
         return
     if getattr(config, "cache", None) is not None:
         folder = config.cache.mkdir("jax_compilation")
-        if not hasattr(config, "workerinput"):  # the controller, before any worker starts
-            entries = list(folder.iterdir())
-            if sum(f.stat().st_size for f in entries) > TEST_CACHE_MAX_BYTES:
-                for f in entries:
-                    f.unlink(missing_ok=True)
+        controller = not hasattr(config, "workerinput")  # configured before any worker starts
+        if controller and sum(f.stat().st_size for f in folder.rglob("*") if f.is_file()) > TEST_CACHE_MAX_BYTES:
+            shutil.rmtree(folder)
+            folder.mkdir()
         os.environ["JOSHUA_JAX_CACHE"] = str(folder)
     else:
         os.environ["JOSHUA_JAX_CACHE"] = tempfile.mkdtemp(prefix="joshua_test_jax_cache_")
