@@ -178,9 +178,11 @@ def setup_logging(level: str = "INFO") -> None:
 def dispatch(config: SystemConfig) -> object:
     """Run whatever the config's operation_mode says."""
     runner = RUNNERS.get(config.operation_mode)
-    # training and evaluation import MJX anyway (infer.py does not, and does not pay for it here)
+    # PPO training imports MJX anyway; the other runs (LeRobot training, eval.py, infer.py) do not,
+    # and do not pay its ~3 s import here
     quiet = logging.getLevelName((config.run.log_level or "INFO").upper()) != logging.DEBUG
-    if quiet and config.operation_mode in (joshua_pb2.TRAINING, joshua_pb2.EVALUATION):
+    mjx_training = config.operation_mode == joshua_pb2.TRAINING and config.ai.training.backend != "lerobot"
+    if quiet and mjx_training:
         _import_quietly("mujoco.mjx")
     if runner is None:
         mode = config.operation_mode

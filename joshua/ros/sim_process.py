@@ -9,10 +9,12 @@ from __future__ import annotations
 
 import logging
 import os
+import shutil
 import signal
 import subprocess
 import sys
 import tempfile
+import weakref
 from pathlib import Path
 
 from joshua.proto import joshua_pb2
@@ -33,11 +35,11 @@ class SimProcess:
         the end of the run (run.duration_s after that, or `DEPLOY_VIDEO_CAP_S` without a duration)."""
         from joshua.config import save_pbtxt
 
-        out = (
-            Path(config.run.output_dir)
-            if config.run.output_dir
-            else Path(tempfile.mkdtemp(prefix="joshua_sim_"))
-        )
+        if config.run.output_dir:
+            out = Path(config.run.output_dir)
+        else:  # a scratch folder, kept while this object is (its log is read after stop()), then removed
+            out = Path(tempfile.mkdtemp(prefix="joshua_sim_"))
+            weakref.finalize(self, shutil.rmtree, out, True)
         out.mkdir(parents=True, exist_ok=True)
         path = out / "sim_robot_config.pbtxt"
         save_pbtxt(config, path)

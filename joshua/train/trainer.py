@@ -226,6 +226,8 @@ def train_mjx(config: joshua_pb2.SystemConfig, tracker) -> TrainResult:
     enable_compilation_cache()
     run_dir = Path(tc.output_dir or config.run.output_dir or f"outputs/train_{tc.task.name}")
     run_dir.mkdir(parents=True, exist_ok=True)
+    if tc.resume:  # a path without a checkpoint fails now, not after the env's programs are built
+        ckpt.find_checkpoint(tc.resume)
     mesh = make_mesh()
     env, update = _env_and_update(tc.task, cfg, mesh)
     net = cfg.network(env.action_size)
