@@ -164,6 +164,8 @@ def test_a_failed_upload_exits_nonzero_and_the_next_start_completes_it(tmp_path,
         options["client_kwargs.endpoint_url"] = endpoint
         options["client_kwargs.region_name"] = "us-east-1"
         options["config_kwargs.connect_timeout"] = "1"
+        # botocore's own retries (with backoff) under ours: one attempt each, so a failure is quick
+        options["config_kwargs.retries"] = '{"max_attempts": 1}'
         config.run.output_dir = str(tmp_path / name)
         return save_pbtxt(config, tmp_path / f"{name}.pbtxt")
 

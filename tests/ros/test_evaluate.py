@@ -20,6 +20,9 @@ pytestmark = pytest.mark.ros
 
 REPO = Path(__file__).resolve().parents[2]
 TASK_TEXT = "pick up the red box and place it at the green marker"
+# Policies that cannot place the box (noise, an 8-step ACT) run to the timeout: 2 s episodes
+# instead of the task's 6 s exercise the same harness.
+SHORT_EPISODES = "robot.sim.episode_s=2"
 
 
 def run(script: str, *overrides: str, timeout: float = 300) -> str:
@@ -60,7 +63,7 @@ def check_evaluation(out: Path, store: Path, episodes: int) -> dict:
 @pytest.mark.slow
 def test_random_noise_is_evaluated_through_the_node(tmp_path):
     out, store = tmp_path / "eval", tmp_path / "mlflow.db"
-    run("eval.py", "model=random_noise", "ai.evaluation.episodes=2", "ai.evaluation.videos=1",
+    run("eval.py", "model=random_noise", "ai.evaluation.episodes=2", "ai.evaluation.videos=1", SHORT_EPISODES,
         f"tracking.uri=sqlite:///{store}", f"hydra.run.dir={out}")
     summary = check_evaluation(out, store, 2)
     assert summary["success_rate"] == 0.0   # noise never places the box
@@ -114,7 +117,7 @@ def test_tiny_act_trained_on_the_demos_is_evaluated_through_the_node(expert_demo
         }.items()), timeout=600)
     out, store = tmp_path / "eval", tmp_path / "mlflow.db"
     run("eval.py", "model=act", f"ai.model.checkpoint={out_train}", "ai.evaluation.episodes=2",
-        "ai.evaluation.videos=1", f"tracking.uri=sqlite:///{store}", f"hydra.run.dir={out}")
+        "ai.evaluation.videos=1", SHORT_EPISODES, f"tracking.uri=sqlite:///{store}", f"hydra.run.dir={out}")
     check_evaluation(out, store, 2)
 
 

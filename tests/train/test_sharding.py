@@ -25,7 +25,7 @@ UPDATES = 2
 
 SCRIPT = textwrap.dedent(
     '''
-    import json, sys, tempfile
+    import json, os, sys
     mode = sys.argv[1]
     if mode == "multi":  # join the process group before anything touches a JAX device
         from joshua.proto import joshua_pb2
@@ -51,7 +51,7 @@ SCRIPT = textwrap.dedent(
           <site name="tip" pos="0 0 -0.3"/></body></body></worldbody>
       <actuator><motor joint="j1" ctrlrange="-1 1" gear="2"/><motor joint="j2" ctrlrange="-1 1" gear="2"/></actuator>
     </mujoco>"""
-    path = tempfile.mktemp(suffix=".xml"); open(path, "w").write(XML)
+    path = f"swing_{os.getpid()}.xml"; open(path, "w").write(XML)  # cwd: the test's tmp folder
 
     def build(m, params, dt, n):
         return TaskContext(name="swing", mj_model=m, dt=dt, episode_length=n, joint_names=["j1", "j2"],
