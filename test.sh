@@ -13,11 +13,12 @@ if ! command -v chromium >/dev/null 2>&1 && command -v apt-get >/dev/null 2>&1 &
 fi
 export MUJOCO_GL="${MUJOCO_GL:-egl}" PYOPENGL_PLATFORM="${PYOPENGL_PLATFORM:-egl}"
 # Test files run in parallel, one per core (at most 4: each worker holds its own JAX/torch, ~2-3 GiB);
-# a file stays on one worker so its module fixtures are built once. `-n 0` runs serially.
+# a file stays on one worker so its module fixtures are built once, longest file first (the order
+# tests/conftest.py gives from earlier runs' times). `-n 0` runs serially.
 workers="$(nproc)"
 # a container's CPU quota can be below the cores nproc sees
 if read -r quota period 2>/dev/null < /sys/fs/cgroup/cpu.max && [ "$quota" != max ]; then
   cap=$(( (quota + period - 1) / period )); [ "$cap" -lt "$workers" ] && workers="$cap"
 fi
 [ "$workers" -gt 4 ] && workers=4
-exec "$ROOT/.venv/bin/python" -m pytest -n "$workers" --dist loadfile "$@"
+exec "$ROOT/.venv/bin/python" -m pytest -n "$workers" --dist loadfile --no-loadscope-reorder "$@"

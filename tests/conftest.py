@@ -98,3 +98,38 @@ def no_network(monkeypatch):
         return real_connect(self, address)
 
     monkeypatch.setattr(socket.socket, "connect", guarded)
+
+
+# Longest file first. `./test.sh` keeps each file on one worker (`--dist loadfile`), so the suite ends
+# when the last file does: handing out the longest files first leaves only short ones for the end
+# (the schedule of the longest-processing-time rule). Each test's seconds from earlier runs are
+# kept in pytest's cache; a file is as long as its collected tests' sum, so a subset (`-m`, `-k`)
+# orders by what it runs. Without a record (a fresh clone) files go most tests first, as xdist orders
+# them; test.sh passes `--no-loadscope-reorder` so that xdist keeps this order.
+TEST_SECONDS_KEY = "joshua/test_seconds"
+
+
+@pytest.hookimpl(tryfirst=True)   # before --failed-first / --new-first, which then still win
+def pytest_collection_modifyitems(config, items):
+    cache = getattr(config, "cache", None)
+    seconds = cache.get(TEST_SECONDS_KEY, {}) if cache is not None else {}
+    per_file: dict[str, list[float]] = {}
+    for item in items:
+        per_file.setdefault(item.nodeid.split("::")[0], []).append(seconds.get(item.nodeid, 0.0))
+    length = {f: (sum(s), len(s)) for f, s in per_file.items()} if seconds else {
+        f: (0.0, len(s)) for f, s in per_file.items()}
+    items.sort(key=lambda item: tuple(-v for v in length[item.nodeid.split("::")[0]]))   # stable within a file
+
+
+_durations: dict[str, float] = {}
+
+
+def pytest_runtest_logreport(report):
+    _durations[report.nodeid] = _durations.get(report.nodeid, 0.0) + report.duration
+
+
+def pytest_sessionfinish(session):
+    cache = getattr(session.config, "cache", None)
+    if cache is None or hasattr(session.config, "workerinput") or not _durations:
+        return
+    cache.set(TEST_SECONDS_KEY, {**cache.get(TEST_SECONDS_KEY, {}), **_durations})

@@ -5,6 +5,8 @@ episode whose metadata never landed, a footer-less Parquet file) is found by `ve
 
 from __future__ import annotations
 
+import contextlib
+import io
 import json
 import subprocess
 import sys
@@ -13,6 +15,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from joshua.data.__main__ import main
 from joshua.data.writers import make_writer
 
 from .helpers import frame, schema, store_config
@@ -21,10 +24,16 @@ REPO = Path(__file__).resolve().parents[2]
 LENGTHS = [4, 6]
 
 
-def cli(*args: str) -> subprocess.CompletedProcess:
-    return subprocess.run(
-        [sys.executable, "-m", "joshua.data", *args], cwd=REPO, capture_output=True, text=True, timeout=180
-    )
+def cli(*args: str, process: bool = False) -> subprocess.CompletedProcess:
+    """`python -m joshua.data ARGS`: its `main` called in this process (LeRobot imported once for the
+    file instead of ~7 s per command), or with `process=True` the real `python -m` entry point."""
+    command = [sys.executable, "-m", "joshua.data", *args]
+    if process:
+        return subprocess.run(command, cwd=REPO, capture_output=True, text=True, timeout=180)
+    out, err = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        code = main(list(args))
+    return subprocess.CompletedProcess(command, code, out.getvalue(), err.getvalue())
 
 
 @pytest.fixture(scope="module")
@@ -129,5 +138,5 @@ def test_file_formats_and_bad_roots(tmp_path):
     assert cli("repair", str(root)).returncode == 0
     result = cli("verify", str(root))
     assert result.returncode == 0 and "parquet dataset, 1 complete episode(s)" in result.stdout
-    result = cli("verify", str(tmp_path / "nothing"))
+    result = cli("verify", str(tmp_path / "nothing"), process=True)
     assert result.returncode == 2 and "is not a dataset" in result.stderr

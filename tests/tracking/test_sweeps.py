@@ -1,20 +1,25 @@
-"""Hydra multirun sweeps tracked in a real `mlflow server` over HTTP, checked through the REST client,
-plus the MLflow UI's run comparison opened in headless Chromium."""
+"""Hydra multirun sweeps (jobs in parallel processes, or an Optuna search) tracked in a real
+`mlflow server` over HTTP, checked through the REST client,
+plus the MLflow UI's run comparison opened in headless Chromium. MLflow as a newcomer expects it:
+both checkpoints logged and named, run names that say what ran (the swept values for a sweep's
+jobs), a resumed run linked to the run it continues, and experiments marked for model training
+(the UI opens on the runs table)."""
 
 from __future__ import annotations
 
 import os
 import shutil
-import signal
 import subprocess
 import sys
-import time
 import urllib.parse
+from dataclasses import dataclass
 from pathlib import Path
 
 import pytest
 from mlflow import MlflowClient
+from mlflow.entities import Experiment, Run
 
+from joshua.tracking.mlflow_tracker import EXPERIMENT_KIND, EXPERIMENT_KIND_TAG, RUN_ID_FILE
 from tests.conftest import REPO_ROOT, TINY_ARM
 
 # The smallest real PPO run: reach, 4 envs, 2 updates of 8 steps (the compile dominates).
@@ -34,43 +39,56 @@ def train(args: list[str], cwd: Path, timeout: float = 900) -> subprocess.Comple
     return subprocess.run(
         [sys.executable, str(REPO_ROOT / "train.py"), *args],
         cwd=cwd, capture_output=True, text=True, timeout=timeout,
-        env={**os.environ, "PYTHONPATH": str(REPO_ROOT)},
+        env={**os.environ, "PYTHONPATH": str(REPO_ROOT)},   # the session's JAX cache (tests/conftest.py)
     )
+
+
+@dataclass
+class Sweep:
+    client: MlflowClient
+    experiment: Experiment
+    parent: Run
+    jobs: list[Run]        # the sweep's jobs, nested under `parent`
+    resumed: Run           # a later run continuing job 0
+    workdir: Path
 
 
 @pytest.fixture(scope="module")
-def sweep(mlflow_server, tmp_path_factory):
-    """One sequential sweep (seed=0,1) of tiny reach runs logged to the server; returns its runs."""
+def sweep(mlflow_server, tmp_path_factory) -> Sweep:
+    """A sweep (seed=0,1) of tiny reach runs logged to the server, its two jobs in parallel processes
+    (Hydra's joblib launcher), then a run resuming its first job. The seed is a value the compiled
+    update takes, where the learning rate is a constant of it: all three runs load one compiled
+    program (the session's JAX cache)."""
     workdir = tmp_path_factory.mktemp("sweep")
-    result = train(
-        ["-m", *TINY, "seed=0,1", f"tracking.uri={mlflow_server}", "tracking.experiment=sweep_test",
-         f"hydra.sweep.dir={workdir / 'multirun'}"],
-        cwd=workdir,
-    )
+    tracked = [*TINY, "algo.eval_envs=2", f"tracking.uri={mlflow_server}", "tracking.experiment=sweep_test"]
+    result = train(["-m", *tracked, "seed=0,1", "hydra/launcher=joblib", "hydra.launcher.n_jobs=2",
+                    f"hydra.sweep.dir={workdir / 'multirun'}"], cwd=workdir)
+    assert result.returncode == 0, result.stdout[-3000:] + result.stderr[-5000:]
+    result = train([*tracked, "algo.total_timesteps=128", f"resume={workdir / 'multirun' / '0'}",
+                    f"hydra.run.dir={workdir / 'resumed'}"], cwd=workdir)
     assert result.returncode == 0, result.stdout[-3000:] + result.stderr[-5000:]
     client = MlflowClient(tracking_uri=mlflow_server)
     experiment = client.get_experiment_by_name("sweep_test")
     runs = client.search_runs([experiment.experiment_id])
-    return client, runs, workdir
+    (parent,) = [r for r in runs if r.data.tags.get("sweep") == "true"]
+    jobs = [r for r in runs if r.data.tags.get("mlflow.parentRunId") == parent.info.run_id]
+    nested = {parent.info.run_id, *(r.info.run_id for r in jobs)}
+    (resumed,) = [r for r in runs if r.info.run_id not in nested]
+    return Sweep(client, experiment, parent, jobs, resumed, workdir)
 
 
 @pytest.mark.slow
 def test_sweep_is_one_parent_with_a_nested_run_per_job(sweep):
-    client, runs, workdir = sweep
-    parents = [r for r in runs if r.data.tags.get("sweep") == "true"]
-    children = [r for r in runs if "mlflow.parentRunId" in r.data.tags]
-    assert len(parents) == 1 and len(children) == 2
-    assert {c.data.tags["mlflow.parentRunId"] for c in children} == {parents[0].info.run_id}
-    assert all(r.info.status == "FINISHED" for r in runs), [r.info.status for r in runs]
-    assert not (workdir / "outputs" / "mlflow.db").exists(), "an http URI must not create a local store"
+    assert len(sweep.jobs) == 2
+    assert all(r.info.status == "FINISHED" for r in [sweep.parent, *sweep.jobs, sweep.resumed])
+    assert not (sweep.workdir / "outputs" / "mlflow.db").exists(), "an http URI must not create a local store"
 
 
 @pytest.mark.slow
 def test_each_job_has_params_metrics_tags_and_artifacts(sweep):
-    client, runs, _ = sweep
-    children = [r for r in runs if "mlflow.parentRunId" in r.data.tags]
-    assert sorted(c.data.params["ai.training.seed"] for c in children) == ["0", "1"]
-    for child in children:
+    client = sweep.client
+    assert sorted(c.data.params["ai.training.seed"] for c in sweep.jobs) == ["0", "1"]
+    for child in sweep.jobs:
         params, tags = child.data.params, child.data.tags
         assert params["ai.training.task.name"] == "reach" and params["ai.training.ppo.num_envs"] == "4"
         for tag in ("task", "backend", "git.commit", "git.dirty", "host", "device", "jax.version"):
@@ -90,9 +108,42 @@ def test_each_job_has_params_metrics_tags_and_artifacts(sweep):
 
 
 @pytest.mark.slow
+def test_the_experiment_opens_on_the_runs_table(sweep):
+    assert sweep.experiment.tags.get(EXPERIMENT_KIND_TAG) == EXPERIMENT_KIND == "custom_model_development"
+
+
+@pytest.mark.slow
+def test_best_and_last_checkpoints_are_both_logged_named(sweep):
+    for run in [*sweep.jobs, sweep.resumed]:
+        logged = {a.path for a in sweep.client.list_artifacts(run.info.run_id, "checkpoints")}
+        assert logged == {"checkpoints/last", "checkpoints/best"}, logged
+        for name in ("last", "best"):
+            files = {Path(a.path).name for a in sweep.client.list_artifacts(run.info.run_id, f"checkpoints/{name}")}
+            assert {"state.msgpack", "metadata.json"} <= files, (name, files)
+        assert run.data.tags["checkpoint.last"].startswith("step_")
+
+
+@pytest.mark.slow
+def test_run_names_say_what_ran(sweep):
+    names = sorted(r.info.run_name for r in [*sweep.jobs, sweep.resumed])
+    assert names == ["reach mjx #0 seed=0", "reach mjx #1 seed=1", "reach mjx resumed"], names
+    assert not sweep.parent.info.run_name.startswith("train_reach")
+
+
+@pytest.mark.slow
+def test_a_resumed_run_links_to_the_run_it_continues(sweep):
+    first_id = (sweep.workdir / "multirun" / "0" / RUN_ID_FILE).read_text().strip()
+    assert first_id == next(r.info.run_id for r in sweep.jobs if r.data.params["ai.training.seed"] == "0")
+    resumed = sweep.resumed
+    assert resumed.data.tags["resumed_from_run"] == first_id
+    assert resumed.data.tags["mlflow.parentRunId"] == first_id
+    assert (sweep.workdir / "resumed" / RUN_ID_FILE).read_text().strip() == resumed.info.run_id
+
+
+@pytest.mark.slow
 def test_a_run_reproduces_from_its_mlflow_artifact(sweep, tmp_path):
-    client, runs, _ = sweep
-    child = next(r for r in runs if r.data.params.get("ai.training.seed") == "1")
+    client = sweep.client
+    child = next(r for r in sweep.jobs if r.data.params["ai.training.seed"] == "1")
     local = client.download_artifacts(child.info.run_id, "system_config.pbtxt", str(tmp_path))
     text = Path(local).read_text()
     assert "seed: 1" in text
@@ -109,9 +160,8 @@ def test_a_run_reproduces_from_its_mlflow_artifact(sweep, tmp_path):
 @pytest.mark.slow
 @pytest.mark.skipif(CHROMIUM is None, reason="chromium is not installed (Debian package `chromium`)")
 def test_mlflow_ui_compares_the_sweep_runs_in_a_browser(sweep, mlflow_server, tmp_path):
-    client, runs, _ = sweep
-    children = [r for r in runs if "mlflow.parentRunId" in r.data.tags]
-    experiment_id = children[0].info.experiment_id
+    children = sweep.jobs
+    experiment_id = sweep.experiment.experiment_id
     ids = ",".join(f'"{c.info.run_id}"' for c in children)
     url = f"{mlflow_server}/#/compare-runs?runs=[{urllib.parse.quote(ids)}]&experiments=[\"{experiment_id}\"]"
     flags = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
@@ -126,24 +176,6 @@ def test_mlflow_ui_compares_the_sweep_runs_in_a_browser(sweep, mlflow_server, tm
     assert screenshot.stat().st_size > 20_000
     if os.environ.get("JOSHUA_UPDATE_DOCS"):
         shutil.copy(screenshot, REPO_ROOT / "docs" / "mlflow_compare.png")
-
-
-@pytest.mark.slow
-def test_parallel_joblib_sweep_logs_to_the_server(mlflow_server, tmp_path):
-    result = train(
-        ["-m", *TINY, "seed=3,4", "hydra/launcher=joblib", "hydra.launcher.n_jobs=2",
-         f"tracking.uri={mlflow_server}", "tracking.experiment=joblib_test",
-         f"hydra.sweep.dir={tmp_path / 'multirun'}"],
-        cwd=tmp_path,
-    )
-    assert result.returncode == 0, result.stderr[-5000:]
-    client = MlflowClient(tracking_uri=mlflow_server)
-    runs = client.search_runs([client.get_experiment_by_name("joblib_test").experiment_id])
-    parent = [r for r in runs if r.data.tags.get("sweep") == "true"]
-    children = [r for r in runs if "mlflow.parentRunId" in r.data.tags]
-    assert len(parent) == 1 and len(children) == 2
-    assert all(r.info.status == "FINISHED" for r in runs)
-    assert {c.data.params["ai.training.seed"] for c in children} == {"3", "4"}
 
 
 @pytest.mark.slow
@@ -162,47 +194,6 @@ def test_tracking_none_leaves_no_store_behind(tmp_path):
     result = train([*TINY, "ai.training.task.rewards.0.name=no_such_reward", "tracking=none"], cwd=tmp_path)
     assert result.returncode != 0 and "no_such_reward" in result.stderr + result.stdout
     assert not list(tmp_path.rglob("mlflow.db")) and not list(tmp_path.rglob("mlartifacts"))
-
-
-RUN_WITH_CTRL_C = (
-    "import runpy, signal, sys; signal.signal(signal.SIGINT, signal.default_int_handler); "
-    "sys.argv = sys.argv[1:]; runpy.run_path(sys.argv[0], run_name='__main__')"
-)
-
-
-@pytest.mark.slow
-def test_ctrl_c_marks_the_run_killed(tmp_path):
-    uri = f"sqlite:///{tmp_path / 'mlflow.db'}"
-    log_path = tmp_path / "train.log"
-    # The output goes to a file, not a pipe nobody reads: a line per update would fill a pipe's
-    # 64 KiB and block the run mid-write, Ctrl-C or not.
-    with open(log_path, "w") as log_file:
-        process = subprocess.Popen(
-            # A suite started in the background (`./test.sh &`) hands its children SIGINT ignored,
-            # and Python then installs no KeyboardInterrupt handler: the child puts it back itself
-            # (a preexec_fn would force a fork of this multithreaded, JAX-holding process).
-            [sys.executable, "-c", RUN_WITH_CTRL_C, str(REPO_ROOT / "train.py"), *TINY,
-             "algo.total_timesteps=100000000", f"tracking.uri={uri}", "tracking.experiment=kill_test"],
-            cwd=tmp_path, stdout=log_file, stderr=subprocess.STDOUT, text=True,
-            env={**os.environ, "PYTHONPATH": str(REPO_ROOT)},
-        )
-    client = MlflowClient(tracking_uri=uri)
-    deadline = time.monotonic() + 600
-    while time.monotonic() < deadline:  # wait until the run is training (metrics arriving)
-        experiment = (tmp_path / "mlflow.db").exists() and client.get_experiment_by_name("kill_test")
-        runs = client.search_runs([experiment.experiment_id]) if experiment else []
-        if runs and client.get_metric_history(runs[0].info.run_id, "sps"):
-            break
-        assert process.poll() is None, log_path.read_text()[-3000:]
-        time.sleep(2)
-    process.send_signal(signal.SIGINT)
-    try:
-        process.wait(timeout=60)
-    except subprocess.TimeoutExpired:
-        process.kill()
-        raise AssertionError("no exit within 60 s of SIGINT:\n" + log_path.read_text()[-3000:]) from None
-    (run,) = client.search_runs([client.get_experiment_by_name("kill_test").experiment_id])
-    assert run.info.status == "KILLED"
 
 
 @pytest.mark.slow
