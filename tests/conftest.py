@@ -116,8 +116,7 @@ def pytest_collection_modifyitems(config, items):
     per_file: dict[str, list[float]] = {}
     for item in items:
         per_file.setdefault(item.nodeid.split("::")[0], []).append(seconds.get(item.nodeid, 0.0))
-    length = {f: (sum(s), len(s)) for f, s in per_file.items()} if seconds else {
-        f: (0.0, len(s)) for f, s in per_file.items()}
+    length = {f: (sum(s), len(s)) for f, s in per_file.items()}   # seconds, then the number of tests
     items.sort(key=lambda item: tuple(-v for v in length[item.nodeid.split("::")[0]]))   # stable within a file
 
 
