@@ -33,7 +33,7 @@ def snapshot(folder: Path) -> dict[str, str]:
 
 @pytest.fixture(scope="module")
 def two_checkpoints(tmp_path_factory) -> Path:
-    """A finished run of two updates with a checkpoint after each; tests copy it before changing it."""
+    """A finished run of two updates with a checkpoint after each; a test that changes it works on a copy."""
     root = tmp_path_factory.mktemp("resume")
     proc = run("train.py", *TINY, f"algo.total_timesteps={2 * UPDATE}", "ai.training.save_interval=1",
                f"hydra.run.dir={root / 'run'}", cwd=root, timeout=300)
