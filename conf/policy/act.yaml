@@ -5,6 +5,7 @@ path: ""
 overrides:
   # ImageNet weights for the ResNet18 are a download at run time, which offline machines cannot
   # make: the backbone trains from scratch unless the torchvision cache holds them
-  # (policy.overrides.pretrained_backbone_weights=ResNet18_Weights.IMAGENET1K_V1).
+  # (policy.overrides.pretrained_backbone_weights=ResNet18_Weights.IMAGENET1K_V1). From scratch its
+  # batch norms train (joshua/train/finetune/norms.py); the checkpoint stays stock LeRobot ACT.
   pretrained_backbone_weights: null
   # more ACTConfig fields, e.g. +policy.overrides.chunk_size=50 +policy.overrides.n_action_steps=50

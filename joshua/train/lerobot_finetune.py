@@ -189,6 +189,7 @@ def train_lerobot(config: joshua_pb2.SystemConfig, tracker) -> TrainResult:
     from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 
     from joshua.data.preload import preload
+    from joshua.train.finetune.norms import train_backbone_norms
 
     run_dir = Path(tc.output_dir or config.run.output_dir or "outputs/train_lerobot").resolve()
     run_dir.mkdir(parents=True, exist_ok=True)
@@ -211,12 +212,18 @@ def train_lerobot(config: joshua_pb2.SystemConfig, tracker) -> TrainResult:
                                                            image_transforms=no_augmentation))
         val_set = preload(make_dataset(val_config))
     policy = make_policy(policy_config, ds_meta=train_set.meta, rename_map=train_config.rename_map or None)
+    trained_norms = train_backbone_norms(policy)  # before the optimizer, which must see their parameters
     preprocessor, postprocessor = make_processors(policy, train_config, train_set.meta, pretrained,
                                                   resuming=resume_from is not None)
     optimizer, scheduler = make_optimizer_and_scheduler(train_config, policy)
     step = 0
     if resume_from is not None:
-        step, optimizer, scheduler = load_training_state(resume_from, optimizer, scheduler)
+        try:
+            step, optimizer, scheduler = load_training_state(resume_from, optimizer, scheduler)
+        except ValueError as error:  # torch's "parameter group that doesn't match the size"
+            raise ConfigError(f"ai.training.resume {resume_from}: its optimizer state does not fit this "
+                              f"policy's parameters ({error}); a checkpoint trained with another policy "
+                              "config cannot resume, but policy.path=<it> fine-tunes it") from error
         log.info("resumed from %s at step %d", resume_from, step)
         if step >= settings.steps:
             raise ConfigError(f"ai.training.lerobot.steps = {settings.steps}: the checkpoint {resume_from} is "
@@ -267,6 +274,8 @@ def train_lerobot(config: joshua_pb2.SystemConfig, tracker) -> TrainResult:
              "batch %d, steps %d→%d", policy_config.type, f"{num_params:,}", f"{learnable:,}", device,
              train_set.num_frames, source.train_episodes, val_set.num_frames if val_set else 0,
              settings.batch_size, step, settings.steps)
+    if trained_norms:
+        log.info("the vision backbone has no pretrained weights: its %d batch norms train", trained_norms)
 
     # 3. the loop: forward, backward, clip, step; the host reads the device once per log interval
     clip = float(train_config.optimizer.grad_clip_norm or 0.0)
