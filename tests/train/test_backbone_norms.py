@@ -11,7 +11,7 @@ from lerobot.configs.types import FeatureType, PolicyFeature  # noqa: E402
 from lerobot.policies.act import ACTConfig, ACTPolicy  # noqa: E402
 from torchvision.ops.misc import FrozenBatchNorm2d  # noqa: E402
 
-from joshua.train.finetune.norms import CheckpointBatchNorm2d, train_backbone_norms  # noqa: E402
+from joshua.train.finetune.norms import FROZEN_TENSORS, CheckpointBatchNorm2d, train_backbone_norms  # noqa: E402
 
 HW = (3, 32, 32)
 
@@ -63,7 +63,7 @@ def test_from_scratch_norms_learn_and_load_back_into_stock_act(tmp_path):
     loaded = norms(stock)
     assert all(type(m) is FrozenBatchNorm2d for m in loaded)
     for ours, theirs in zip(trained, loaded, strict=True):
-        for key in ("weight", "bias", "running_mean", "running_var"):
+        for key in FROZEN_TENSORS:
             assert torch.equal(getattr(ours, key).detach(), getattr(theirs, key))
     policy.eval()
     stock.eval()

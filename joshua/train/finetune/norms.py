@@ -19,17 +19,12 @@ FROZEN_TENSORS = ("weight", "bias", "running_mean", "running_var")
 
 
 class CheckpointBatchNorm2d(torch.nn.BatchNorm2d):
-    """BatchNorm2d whose state dict is FrozenBatchNorm2d's (no num_batches_tracked), saved and loaded."""
+    """BatchNorm2d that saves FrozenBatchNorm2d's state dict (no num_batches_tracked). It never loads
+    one: a resume or fine-tune builds LeRobot's frozen layers, loads them, then swaps again."""
 
     def _save_to_state_dict(self, destination, prefix, keep_vars):
         super()._save_to_state_dict(destination, prefix, keep_vars)
         destination.pop(prefix + "num_batches_tracked", None)
-
-    def _load_from_state_dict(self, state_dict, prefix, local_metadata, strict, missing_keys,
-                              unexpected_keys, error_msgs):
-        state_dict.setdefault(prefix + "num_batches_tracked", self.num_batches_tracked)
-        super()._load_from_state_dict(state_dict, prefix, local_metadata, strict, missing_keys,
-                                      unexpected_keys, error_msgs)
 
 
 def train_backbone_norms(policy: torch.nn.Module) -> int:
