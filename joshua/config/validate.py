@@ -76,6 +76,9 @@ def apply_defaults(config: SystemConfig) -> SystemConfig:
             model.max_chunk_age_ms = model.max_input_age_ms
         if not model.HasField("model_deadline_ms"):
             model.model_deadline_ms = DEFAULT_MODEL_DEADLINE_MS
+        if not model.HasField("episode_topic"):
+            sim = robot.sim
+            model.episode_topic = sim.episode_topic if robot.HasField("sim") and sim.episode_task else ""
         if model.action_dim == 0 and len(robot.joints):
             model.action_dim = len(robot.joints)
     if config.operation_mode == joshua_pb2.DATA_COLLECTION:
@@ -149,6 +152,11 @@ def _validate_topics(model: ModelConfig, robot: joshua_pb2.RobotConfig) -> None:
             "would feed its own commands back as observations; publish on the robot's command topic "
             f"(robot.command_topic{', ' + repr(robot.command_topic) if robot.command_topic else ''})",
         )
+    _require(
+        not model.episode_topic or model.episode_topic != model.output_topic,
+        f"ai.model.episode_topic {model.episode_topic!r} is also ai.model.output_topic: the robot announces "
+        "episodes there (std_msgs/String), the node publishes commands",
+    )
     _require(
         model.output_topic != robot.joint_state_topic,
         f"ai.model.output_topic {model.output_topic!r} is robot.joint_state_topic: commands would mix with the "

@@ -194,7 +194,7 @@ class PPOPolicyParams(_message.Message):
     def __init__(self, deterministic: _Optional[bool] = ...) -> None: ...
 
 class ModelConfig(_message.Message):
-    __slots__ = ("type", "target", "checkpoint", "input_topics", "output_topic", "output_msg_type", "output_qos", "device", "action_dim", "seed", "trigger", "trigger_topic", "control_rate_hz", "max_input_age_ms", "enable_control", "max_chunk_age_ms", "model_deadline_ms", "image_mismatch", "random_noise", "smolvla", "ppo_policy", "custom_params")
+    __slots__ = ("type", "target", "checkpoint", "input_topics", "output_topic", "output_msg_type", "output_qos", "device", "action_dim", "seed", "trigger", "trigger_topic", "control_rate_hz", "max_input_age_ms", "enable_control", "max_chunk_age_ms", "model_deadline_ms", "image_mismatch", "episode_topic", "random_noise", "smolvla", "ppo_policy", "custom_params")
     class Trigger(int, metaclass=_enum_type_wrapper.EnumTypeWrapper):
         __slots__ = ()
         TRIGGER_DEFAULT: _ClassVar[ModelConfig.Trigger]
@@ -229,6 +229,7 @@ class ModelConfig(_message.Message):
     MAX_CHUNK_AGE_MS_FIELD_NUMBER: _ClassVar[int]
     MODEL_DEADLINE_MS_FIELD_NUMBER: _ClassVar[int]
     IMAGE_MISMATCH_FIELD_NUMBER: _ClassVar[int]
+    EPISODE_TOPIC_FIELD_NUMBER: _ClassVar[int]
     RANDOM_NOISE_FIELD_NUMBER: _ClassVar[int]
     SMOLVLA_FIELD_NUMBER: _ClassVar[int]
     PPO_POLICY_FIELD_NUMBER: _ClassVar[int]
@@ -251,11 +252,12 @@ class ModelConfig(_message.Message):
     max_chunk_age_ms: float
     model_deadline_ms: float
     image_mismatch: ModelConfig.ImageMismatch
+    episode_topic: str
     random_noise: RandomNoiseParams
     smolvla: SmolVLAParams
     ppo_policy: PPOPolicyParams
     custom_params: _struct_pb2.Struct
-    def __init__(self, type: _Optional[_Union[ModelType, str]] = ..., target: _Optional[str] = ..., checkpoint: _Optional[str] = ..., input_topics: _Optional[_Iterable[_Union[TopicConfig, _Mapping]]] = ..., output_topic: _Optional[str] = ..., output_msg_type: _Optional[str] = ..., output_qos: _Optional[_Union[QosConfig, _Mapping]] = ..., device: _Optional[str] = ..., action_dim: _Optional[int] = ..., seed: _Optional[int] = ..., trigger: _Optional[_Union[ModelConfig.Trigger, str]] = ..., trigger_topic: _Optional[str] = ..., control_rate_hz: _Optional[float] = ..., max_input_age_ms: _Optional[float] = ..., enable_control: _Optional[bool] = ..., max_chunk_age_ms: _Optional[float] = ..., model_deadline_ms: _Optional[float] = ..., image_mismatch: _Optional[_Union[ModelConfig.ImageMismatch, str]] = ..., random_noise: _Optional[_Union[RandomNoiseParams, _Mapping]] = ..., smolvla: _Optional[_Union[SmolVLAParams, _Mapping]] = ..., ppo_policy: _Optional[_Union[PPOPolicyParams, _Mapping]] = ..., custom_params: _Optional[_Union[_struct_pb2.Struct, _Mapping]] = ...) -> None: ...
+    def __init__(self, type: _Optional[_Union[ModelType, str]] = ..., target: _Optional[str] = ..., checkpoint: _Optional[str] = ..., input_topics: _Optional[_Iterable[_Union[TopicConfig, _Mapping]]] = ..., output_topic: _Optional[str] = ..., output_msg_type: _Optional[str] = ..., output_qos: _Optional[_Union[QosConfig, _Mapping]] = ..., device: _Optional[str] = ..., action_dim: _Optional[int] = ..., seed: _Optional[int] = ..., trigger: _Optional[_Union[ModelConfig.Trigger, str]] = ..., trigger_topic: _Optional[str] = ..., control_rate_hz: _Optional[float] = ..., max_input_age_ms: _Optional[float] = ..., enable_control: _Optional[bool] = ..., max_chunk_age_ms: _Optional[float] = ..., model_deadline_ms: _Optional[float] = ..., image_mismatch: _Optional[_Union[ModelConfig.ImageMismatch, str]] = ..., episode_topic: _Optional[str] = ..., random_noise: _Optional[_Union[RandomNoiseParams, _Mapping]] = ..., smolvla: _Optional[_Union[SmolVLAParams, _Mapping]] = ..., ppo_policy: _Optional[_Union[PPOPolicyParams, _Mapping]] = ..., custom_params: _Optional[_Union[_struct_pb2.Struct, _Mapping]] = ...) -> None: ...
 
 class TermConfig(_message.Message):
     __slots__ = ("name", "weight", "params")

@@ -48,6 +48,9 @@ class CycleStats:
     no_reference: int = 0              # commands refused: no measured joint position to limit the first step from
     missed_ticks: int = 0              # timer ticks lost because a cycle overran the control period
     chunk_actions_discarded: int = 0   # queued chunk actions replaced by a newer chunk / dropped on stale input
+    episode_resets: int = 0            # new episodes seen on ai.model.episode_topic (the node halted for each)
+    reset_waits: int = 0               # cycles that waited for inputs observed after an episode reset
+    reset_discarded: int = 0           # model results discarded: the episode changed while the model ran
     input_latencies: list[float] = field(default_factory=list)  # trigger message stamp → action published
     fatal: str = ""                    # why the run failed (crashed inference thread); "" = it did not
     # How the task went, where the sim says (joshua.inference.task_metrics): goal distance
@@ -79,7 +82,7 @@ class CycleStats:
         summary["max_step"] = round(self.max_step, 6)
         for key in (
             "chunk_actions_expired", "rate_capped", "no_reference", "missed_ticks",
-            "chunk_actions_discarded",
+            "chunk_actions_discarded", "episode_resets", "reset_waits", "reset_discarded",
         ):
             if getattr(self, key):
                 summary[key] = getattr(self, key)

@@ -30,15 +30,18 @@ every drained action too.
 
 Safety (docs/safety.md has every rule): stale inputs skip the cycle with a reason (counted,
 throttled warning, `/diagnostics`), drop the queue and re-anchor the step limit on the measured
-position. A model exception or malformed output is counted and the node keeps cycling; a model call
-past `model_deadline_ms` turns `/diagnostics` ERROR at once and its result is dropped. A crashed
-cycle thread stops all commands and is recorded in `stats.fatal` (infer.py exits 3). The runner
+position. A new episode on `ai.model.episode_topic` (`joshua.ros.resets`) does the same, discards a
+result computed before it, and waits for inputs observed after it. A model exception or malformed
+output is counted and the node keeps cycling; a model call past `model_deadline_ms` turns
+`/diagnostics` ERROR at once and its result is dropped. A crashed cycle thread stops all commands
+and is recorded in `stats.fatal` (infer.py exits 3). The runner
 that starts ROS 2, the sim robot and this node for infer.py is `joshua.inference.run_node`.
 """
 
 from __future__ import annotations
 
 import collections
+import contextlib
 import logging
 import time
 from typing import Any
@@ -52,6 +55,7 @@ from joshua.ros.commands import TRAJECTORY, NodeCommands
 from joshua.ros.cycle import CycleStats, run_cycle
 from joshua.ros.diagnostics import NodeDiagnostics, Throttle, log_guard_settings
 from joshua.ros.inputs import NodeInputs, joint_names_of
+from joshua.ros.resets import EpisodeResets
 from joshua.ros.schedule import WATCHDOG_PERIOD_S, ChunkQueue, CycleScheduler, ModelWatchdog
 from joshua.ros.sync import Entry
 
@@ -134,6 +138,11 @@ class InferenceNode(_Node):
         if self.scheduler.cycle_node is not None:
             trigger = (self.scheduler.cycle_node, self.trigger_topic, self.scheduler.trigger)
         self.inputs.subscribe(self, MutuallyExclusiveCallbackGroup(), trigger)
+        self.resets: EpisodeResets | None = None
+        if mc.episode_topic:
+            self.resets = EpisodeResets(self, mc.episode_topic, clock=self.now, throttle=throttle)
+        self._epoch = 0  # the reset epoch the node last acted in
+        self._episode_lock = self.resets.lock if self.resets is not None else contextlib.nullcontext()
 
         self.commands = NodeCommands(
             self, config, self.joint_names, stats=stats, throttle=throttle, clock=self.now,
@@ -203,8 +212,12 @@ class InferenceNode(_Node):
 
     def _cycle(self, trigger_stamp: float | None = None) -> bool:
         """One model cycle. True when something was published (or would be, enable_control off)."""
+        self._same_episode()
         entries, reason = self._fresh_inputs()
         if reason:
+            return False
+        if self.resets is not None and not self.resets.observed_after(entries, self.required):
+            self.stats.reset_waits += 1  # the frames cached before the reset show the last episode
             return False
         observed_at = self.inputs.observed_at(entries)
         observation = self.inputs.observation(entries)
@@ -228,14 +241,18 @@ class InferenceNode(_Node):
                 "stale after inference (observation older than "
                 f"{self.max_age_s * 1e3:.0f} ms when the model returned)"
             )
-        if self.commands.output_type == TRAJECTORY:
-            points = output.chunk if output.chunk is not None else output.actions[None]
-            sent = self.commands.trajectory(points, observed_at)
-        elif output.chunk is not None:
-            self.queue.replace(output.chunk[1:], observed_at)
-            sent = self.commands.action(output.chunk[0])
-        else:
-            sent = self.commands.action(output.actions)
+        with self._episode_lock:  # no command for an episode that ended while the model ran
+            if not self._same_episode():
+                self.stats.reset_discarded += 1
+                return False
+            if self.commands.output_type == TRAJECTORY:
+                points = output.chunk if output.chunk is not None else output.actions[None]
+                sent = self.commands.trajectory(points, observed_at)
+            elif output.chunk is not None:
+                self.queue.replace(output.chunk[1:], observed_at)
+                sent = self.commands.action(output.chunk[0])
+            else:
+                sent = self.commands.action(output.actions)
         if not sent:
             return False
         if trigger_stamp is not None:
@@ -252,9 +269,22 @@ class InferenceNode(_Node):
         _, reason = self._fresh_inputs()
         if reason:
             return
-        action = self.queue.pop()
-        if action is not None:
-            self.commands.action(action)
+        with self._episode_lock:
+            if not self._same_episode():
+                return
+            action = self.queue.pop()
+            if action is not None:
+                self.commands.action(action)
+
+    def _same_episode(self) -> bool:
+        """False when an episode began since the node last acted: it halts then (drops the queue,
+        limits the next step from the measured position) and acts in the new episode from now on."""
+        if self.resets is None or self.resets.epoch == self._epoch:
+            return True
+        self._epoch = self.resets.epoch
+        self.stats.episode_resets += 1
+        self._halt()
+        return False
 
     def _fresh_inputs(self) -> tuple[dict[str, Entry], str]:
         entries, reason, ages = self.inputs.fresh()

@@ -562,6 +562,9 @@ class SimRobotNode(_Node):
                     episode = self.episodes.update(self._sim_time) if self.episodes is not None else None
                     box = self.episodes.box() if episode is not None else None
                     positions, velocities, efforts = sim.positions(), sim.velocities(), sim.efforts()
+                    # stamped with the state under the lock: a reset (the service, under the lock too)
+                    # is then either before the stamp or after everything stamped with it
+                    stamp = time.time()
                     goal = sim.goal() if self._goal_pub is not None else None
                     if self.first_command_s is None and self.commands_received:
                         self.first_command_s = now - start
@@ -569,7 +572,6 @@ class SimRobotNode(_Node):
                     if now >= next_sample:
                         next_sample = now + GOAL_SAMPLE_S
                         self._sample_goal_distance(now - start, episode, goal)
-                stamp = time.time()
                 self._joint_pub.publish(
                     rosio.arrays_to_joint_state(self.joint_names, positions, velocities, efforts, stamp=stamp)
                 )

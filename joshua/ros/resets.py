@@ -1,0 +1,67 @@
+"""Episode resets as the inference node sees them: what it holds belongs to the episode before.
+
+A robot that runs episodes announces each one on `ai.model.episode_topic` (std_msgs/String of JSON
+with an integer "episode"; the sim robot's `robot.sim.episode_topic` by default). When the episode
+changes, the arm is back at home and the scene is new, but the node still holds the last episode:
+a chunked policy's queued actions (ACT's 100-action chunk plays for 3.3 s of a 6 s episode), the
+motion guard's last command, the cached camera frames, and possibly a model call in flight on them.
+Acting on any of these replays the old episode's motion on the new scene. So the node compares
+the `epoch` it last acted in with this one: on a change it drops the queue and limits the next step
+from the measured position, discards a result computed before the reset, and waits for inputs
+observed after `since`.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import threading
+from collections.abc import Callable
+from typing import Any
+
+from joshua.ros import qos as rosqos
+from joshua.ros.diagnostics import Throttle
+from joshua.ros.sync import Entry
+
+log = logging.getLogger("joshua.ros.inference")
+
+
+class EpisodeResets:
+    """The episode topic's subscription (executor thread) and the reset epoch the cycle checks.
+
+    `lock` is held while the episode changes; the cycle holds it from its last epoch check to the
+    publish, so no command computed for an old episode goes out once a reset has been seen.
+    """
+
+    def __init__(self, node: Any, topic: str, *, clock: Callable[[], float], throttle: Throttle,
+                 callback_group: Any = None):
+        from std_msgs.msg import String
+
+        self.topic = topic
+        self.lock = threading.Lock()
+        self.epoch = 0  # episode changes seen
+        self.episode: int | None = None
+        self.since = float("-inf")  # node-clock time the current episode was seen to start
+        self._now = clock
+        self._throttle = throttle
+        node.create_subscription(String, topic, self._on_status, rosqos.command_qos(),
+                                 callback_group=callback_group)
+
+    def _on_status(self, msg: Any) -> None:
+        try:
+            episode = int(json.loads(msg.data)["episode"])
+        except (ValueError, KeyError, TypeError) as err:
+            if self._throttle(f"episode:{self.topic}") is not None:
+                log.warning("unreadable episode status on %s (%s: %s): %r", self.topic, type(err).__name__,
+                            err, msg.data[:200])
+            return
+        with self.lock:
+            if episode == self.episode:
+                return
+            self.episode, self.epoch, self.since = episode, self.epoch + 1, self._now()
+        log.info("episode %d on %s: the queued actions and the inputs before it are dropped", episode, self.topic)
+
+    def observed_after(self, entries: dict[str, Entry], topics: list[str]) -> bool:
+        """Whether each of `topics` was observed (stamped and received) after the episode began."""
+        since = self.since
+        return all(t in entries and min(entries[t].stamp, entries[t].received) >= since for t in topics)
