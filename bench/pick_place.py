@@ -4,12 +4,13 @@ Part `train` (GPU): `python train.py task=pick_place` with its defaults, for eac
 process; eval success (256 deterministic episodes at every log) against env steps and wall time
 (compile included). Part `closed-loop` (CPU or GPU): the trained policy through the ROS 2 node
 against the MuJoCo sim robot (`python eval.py`), ≥ 100 episodes. Each part merges its figures into
-`docs/results/pick_place.json` (or --results) as soon as it has them, and `--plot` draws the
-learning curve.
+`docs/results/pick_place.json` (or --results) as soon as it has them; a seed trained in a later
+call joins the seeds already there (a GPU call fits about one seed), and `plot` draws every seed's
+learning curve from that file.
 
     python bench/pick_place.py train --seeds 0,1,2 --out outputs/bench_pick_place     # GPU
     python bench/pick_place.py closed-loop --checkpoint <run>/checkpoints/best --episodes 100
-    python bench/pick_place.py plot --out outputs/bench_pick_place
+    python bench/pick_place.py plot      # the learning curves of every seed in the results file
     python bench/pick_place.py strip --checkpoint <run>/checkpoints/best --plot-path docs/pick_place_strip.png
 """
 
@@ -58,6 +59,7 @@ def train_part(args: argparse.Namespace) -> None:
     out.mkdir(parents=True, exist_ok=True)
     runs: dict[str, Any] = {}
     raw = out / "pick_place_train.json"
+    device = device_name()
     for seed in [int(s) for s in args.seeds.split(",")]:
         overrides = ["task=pick_place", f"seed={seed}", "tracking=none",
                      f"ai.training.output_dir={out / f'seed{seed}'}", *args.override]
@@ -76,20 +78,43 @@ def train_part(args: argparse.Namespace) -> None:
             "wall_to_target_s": reached["wall_s"] if reached else None,
             "checkpoint": result.best_checkpoint or result.checkpoint,
         }
-        raw.write_text(json.dumps({"device": device_name(), "runs": runs}, indent=1))
+        raw.write_text(json.dumps({"device": device, "runs": runs}, indent=1))
         log.info("seed %d: final eval success %.3f, best %.3f, %s steps, %.0f s", seed,
                  runs[str(seed)]["final_success"] or 0, runs[str(seed)]["best_success"] or 0, result.env_steps, wall)
-    finals = [r["final_success"] for r in runs.values() if r["final_success"] is not None]
-    merge_results(Path(args.results), {
-        "mjx_success": min(finals) if finals else None,   # the worst seed: every seed must reach it
-        "mjx_success_per_seed": {s: r["final_success"] for s, r in runs.items()},
+        merge_seed(Path(args.results), str(seed), runs[str(seed)], device)  # a call cut short keeps its seeds
+
+
+def merge_seed(path: Path, seed: str, run: dict[str, Any], device: str) -> dict[str, Any]:
+    """One seed's figures into the results file beside the seeds already there (trained in other
+    GPU calls): per-seed maps merge, the headline is the worst seed, each seed keeps its device."""
+    current = json.loads(path.read_text()) if path.exists() else {}
+    per_seed = {k: current.get(k, {}) for k in ("mjx_success_per_seed", "steps_to_95", "wall_to_95_s",
+                                                "wall_s_per_seed", "env_steps_per_seed", "device_per_seed",
+                                                "date_per_seed", "curve_per_seed")}
+    for known in current.get("mjx_success_per_seed", {}):  # results written before per-seed walls
+        per_seed["wall_s_per_seed"].setdefault(known, current.get("wall_s"))
+        per_seed["env_steps_per_seed"].setdefault(known, current.get("env_steps"))
+        per_seed["device_per_seed"].setdefault(known, current.get("device"))
+        per_seed["date_per_seed"].setdefault(known, current.get("date"))
+    per_seed["mjx_success_per_seed"][seed] = run["final_success"]
+    per_seed["steps_to_95"][seed] = run["steps_to_target"]
+    per_seed["wall_to_95_s"][seed] = run["wall_to_target_s"]
+    per_seed["wall_s_per_seed"][seed] = run["wall_s"]
+    per_seed["env_steps_per_seed"][seed] = run["env_steps"]
+    per_seed["device_per_seed"][seed] = device
+    per_seed["date_per_seed"][seed] = datetime.date.today().isoformat()
+    per_seed["curve_per_seed"][seed] = [[h["env_steps"], round(h["wall_s"], 2), h["eval/success_rate"]]
+                                        for h in run["history"] if "eval/success_rate" in h]
+    finals = [v for v in per_seed["mjx_success_per_seed"].values() if v is not None]
+    return merge_results(path, {
+        **per_seed,
+        "mjx_success": min(finals) if finals else None,  # the worst seed: every seed must reach it
         "mjx_eval_episodes": 256,
-        "env_steps": max(r["env_steps"] for r in runs.values()),
-        "wall_s": max(r["wall_s"] for r in runs.values()),
-        "steps_to_95": {s: r["steps_to_target"] for s, r in runs.items()},
-        "wall_to_95_s": {s: r["wall_to_target_s"] for s, r in runs.items()},
-        "seeds": [int(s) for s in runs], "device": device_name(),
-        "date": datetime.date.today().isoformat(),
+        "env_steps": max(per_seed["env_steps_per_seed"].values()),
+        "wall_s": max(per_seed["wall_s_per_seed"].values()),
+        "seeds": sorted(int(s) for s in per_seed["mjx_success_per_seed"]),
+        "device": " + ".join(sorted(set(per_seed["device_per_seed"].values()))),
+        "date": max(per_seed["date_per_seed"].values()),
     })
 
 
@@ -123,19 +148,22 @@ def plot_part(args: argparse.Namespace) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    data = json.loads((Path(args.out) / "pick_place_train.json").read_text())
+    results = json.loads(Path(args.results).read_text())
+    curves = results.get("curve_per_seed", {})
+    if not curves:
+        raise SystemExit(f"{args.results} has no curve_per_seed: run the train part first")
     fig, (a1, a2) = plt.subplots(1, 2, figsize=(10, 3.6))
-    for seed, run in data["runs"].items():
-        h = [r for r in run["history"] if "eval/success_rate" in r]
-        a1.plot([r["env_steps"] / 1e6 for r in h], [r["eval/success_rate"] for r in h], label=f"seed {seed}")
-        a2.plot([r["wall_s"] for r in h], [r["eval/success_rate"] for r in h], label=f"seed {seed}")
+    for seed, curve in sorted(curves.items()):
+        steps, wall, success = zip(*curve, strict=True)
+        a1.plot([x / 1e6 for x in steps], success, label=f"seed {seed}")
+        a2.plot(wall, success, label=f"seed {seed}")
     for ax, xl in ((a1, "env steps (M)"), (a2, "wall time (s, compile included)")):
         ax.axhline(TARGET_SUCCESS, color="grey", ls="--", lw=0.8)
         ax.set_xlabel(xl)
         ax.set_ylabel("eval success (256 episodes)")
         ax.set_ylim(0, 1.02)
         ax.legend()
-    fig.suptitle(f"pick_place: python train.py task=pick_place ({data['device']})")
+    fig.suptitle(f"pick_place: python train.py task=pick_place ({results['device']})")
     fig.tight_layout()
     fig.savefig(args.plot_path, dpi=110)
     log.info("plot: %s", args.plot_path)

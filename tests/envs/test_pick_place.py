@@ -168,3 +168,30 @@ def test_relative_arm_actions_and_absolute_gripper(pp_env):
     np.testing.assert_allclose(ctrl[:6], np.asarray(q[:6]) + 0.1 * np.array([1, -1, 0, 0.5, 0, 0]), atol=1e-6)
     assert ctrl[6] == pytest.approx(0.0)   # gripper −1: fully closed whatever its position
     assert pp_env.metadata()["action_relative"] == [True] * 6 + [False]
+
+
+def test_bench_merges_a_later_seed_beside_the_earlier_ones(tmp_path):
+    """A GPU call fits about one seed: a seed trained later joins the results, the worst one heads them."""
+    import json
+
+    from bench.pick_place import merge_seed
+
+    results = tmp_path / "pick_place.json"
+    results.write_text(json.dumps({  # what a one-seed run wrote before per-seed walls were kept
+        "mjx_success": 1.0, "mjx_success_per_seed": {"0": 1.0}, "seeds": [0], "steps_to_95": {"0": 8.2e6},
+        "wall_to_95_s": {"0": 185.0}, "wall_s": 404.0, "env_steps": 20152320, "device": "gpu:H100",
+        "date": "2026-12-17", "closed_loop_success": 1.0}))
+    run = {"final_success": 0.97, "steps_to_target": 9.8e6, "wall_to_target_s": 201.0, "wall_s": 390.0,
+           "env_steps": 20152320, "history": [{"env_steps": 4e6, "wall_s": 90.0, "eval/success_rate": 0.4},
+                                              {"env_steps": 2e7, "wall_s": 390.0, "eval/success_rate": 0.97}]}
+    merged = merge_seed(results, "1", run, "gpu:H200")
+    assert merged == json.loads(results.read_text())
+    assert merged["seeds"] == [0, 1] and merged["mjx_success"] == 0.97
+    assert merged["mjx_success_per_seed"] == {"0": 1.0, "1": 0.97}
+    assert merged["wall_to_95_s"] == {"0": 185.0, "1": 201.0}
+    assert merged["wall_s_per_seed"] == {"0": 404.0, "1": 390.0} and merged["wall_s"] == 404.0
+    assert merged["device_per_seed"] == {"0": "gpu:H100", "1": "gpu:H200"}
+    assert merged["device"] == "gpu:H100 + gpu:H200"
+    assert merged["date_per_seed"]["0"] == "2026-12-17"
+    assert merged["curve_per_seed"] == {"1": [[4e6, 90.0, 0.4], [2e7, 390.0, 0.97]]}
+    assert merged["closed_loop_success"] == 1.0  # the other part's figures stay
