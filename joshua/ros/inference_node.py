@@ -216,10 +216,10 @@ class InferenceNode(_Node):
         entries, reason = self._fresh_inputs()
         if reason:
             return False
-        if self.resets is not None and not self.resets.observed_after(entries, self.required):
+        observed_at = self.inputs.observed_at(entries)
+        if self.resets is not None and observed_at < self.resets.since:
             self.stats.reset_waits += 1  # the frames cached before the reset show the last episode
             return False
-        observed_at = self.inputs.observed_at(entries)
         observation = self.inputs.observation(entries)
         self.watchdog.begin()
         try:

@@ -21,7 +21,6 @@ from typing import Any
 
 from joshua.ros import qos as rosqos
 from joshua.ros.diagnostics import Throttle
-from joshua.ros.sync import Entry
 
 log = logging.getLogger("joshua.ros.inference")
 
@@ -33,19 +32,19 @@ class EpisodeResets:
     publish, so no command computed for an old episode goes out once a reset has been seen.
     """
 
-    def __init__(self, node: Any, topic: str, *, clock: Callable[[], float], throttle: Throttle,
-                 callback_group: Any = None):
+    def __init__(self, node: Any, topic: str, *, clock: Callable[[], float], throttle: Throttle):
         from std_msgs.msg import String
 
         self.topic = topic
         self.lock = threading.Lock()
         self.epoch = 0  # episode changes seen
         self.episode: int | None = None
-        self.since = float("-inf")  # node-clock time the current episode was seen to start
+        # node-clock time the current episode was seen to start: inputs observed before it (the
+        # oldest stamp or receipt of the required ones, NodeInputs.observed_at) show the last episode
+        self.since = float("-inf")
         self._now = clock
         self._throttle = throttle
-        node.create_subscription(String, topic, self._on_status, rosqos.command_qos(),
-                                 callback_group=callback_group)
+        node.create_subscription(String, topic, self._on_status, rosqos.command_qos())
 
     def _on_status(self, msg: Any) -> None:
         try:
@@ -60,8 +59,3 @@ class EpisodeResets:
                 return
             self.episode, self.epoch, self.since = episode, self.epoch + 1, self._now()
         log.info("episode %d on %s: the queued actions and the inputs before it are dropped", episode, self.topic)
-
-    def observed_after(self, entries: dict[str, Entry], topics: list[str]) -> bool:
-        """Whether each of `topics` was observed (stamped and received) after the episode began."""
-        since = self.since
-        return all(t in entries and min(entries[t].stamp, entries[t].received) >= since for t in topics)
