@@ -88,23 +88,22 @@ def merge_seed(path: Path, seed: str, run: dict[str, Any], device: str) -> dict[
     """One seed's figures into the results file beside the seeds already there (trained in other
     GPU calls): per-seed maps merge, the headline is the worst seed, each seed keeps its device."""
     current = json.loads(path.read_text()) if path.exists() else {}
-    per_seed = {k: current.get(k, {}) for k in ("mjx_success_per_seed", "steps_to_95", "wall_to_95_s",
-                                                "wall_s_per_seed", "env_steps_per_seed", "device_per_seed",
-                                                "date_per_seed", "curve_per_seed")}
-    for known in current.get("mjx_success_per_seed", {}):  # results written before per-seed walls
-        per_seed["wall_s_per_seed"].setdefault(known, current.get("wall_s"))
-        per_seed["env_steps_per_seed"].setdefault(known, current.get("env_steps"))
-        per_seed["device_per_seed"].setdefault(known, current.get("device"))
-        per_seed["date_per_seed"].setdefault(known, current.get("date"))
-    per_seed["mjx_success_per_seed"][seed] = run["final_success"]
-    per_seed["steps_to_95"][seed] = run["steps_to_target"]
-    per_seed["wall_to_95_s"][seed] = run["wall_to_target_s"]
-    per_seed["wall_s_per_seed"][seed] = run["wall_s"]
-    per_seed["env_steps_per_seed"][seed] = run["env_steps"]
-    per_seed["device_per_seed"][seed] = device
-    per_seed["date_per_seed"][seed] = datetime.date.today().isoformat()
-    per_seed["curve_per_seed"][seed] = [[h["env_steps"], round(h["wall_s"], 2), h["eval/success_rate"]]
-                                        for h in run["history"] if "eval/success_rate" in h]
+    figures = {
+        "mjx_success_per_seed": run["final_success"], "steps_to_95": run["steps_to_target"],
+        "wall_to_95_s": run["wall_to_target_s"], "wall_s_per_seed": run["wall_s"],
+        "env_steps_per_seed": run["env_steps"], "device_per_seed": device,
+        "date_per_seed": datetime.date.today().isoformat(),
+        "curve_per_seed": [[h["env_steps"], round(h["wall_s"], 2), h["eval/success_rate"]]
+                           for h in run["history"] if "eval/success_rate" in h],
+    }
+    per_seed = {key: dict(current.get(key, {})) for key in figures}
+    legacy = {"wall_s_per_seed": "wall_s", "env_steps_per_seed": "env_steps", "device_per_seed": "device",
+              "date_per_seed": "date"}  # results written before these were kept per seed: one seed's run
+    for known in current.get("mjx_success_per_seed", {}):
+        for key, headline in legacy.items():
+            per_seed[key].setdefault(known, current.get(headline))
+    for key, value in figures.items():
+        per_seed[key][seed] = value
     finals = [v for v in per_seed["mjx_success_per_seed"].values() if v is not None]
     return merge_results(path, {
         **per_seed,
