@@ -219,6 +219,9 @@ CONFIG_CASES = [
                 lambda c: setattr(c.ai.model, "action_dim", 9), r"action_dim = 9 but robot.joints has 4"),
     config_case("unknown_image_policy", "image_mismatch: 7",
                 lambda c: setattr(c.ai.model, "image_mismatch", 7), r"image_mismatch 7"),
+    config_case("episode_on_output_topic", "episode_topic = output_topic",
+                lambda c: setattr(c.ai.model, "episode_topic", "/redteam/commands"),
+                r"episode_topic '/redteam/commands' is also ai\.model\.output_topic"),
     config_case("unknown_model_class", "ai.model.target: no.such.Model",
                 lambda c: (c.ai.model.ClearField("type"), setattr(c.ai.model, "target", "no.such.Model")),
                 r"ai\.model\.target"),
@@ -332,6 +335,14 @@ def wire() -> Wire:
     return _WIRE
 
 
+def close_wire() -> None:
+    """Shut the shared context down; its executor thread must stop before the interpreter exits."""
+    global _WIRE
+    if _WIRE is not None:
+        _WIRE.close()
+        _WIRE = None
+
+
 def on_node(
     config: joshua_pb2.SystemConfig,
     seconds: float,
@@ -354,6 +365,8 @@ def on_node(
         t.name += suffix
     if c.ai.model.trigger_topic:
         c.ai.model.trigger_topic += suffix
+    if c.ai.model.episode_topic:
+        c.ai.model.episode_topic += suffix
     finalize(c)
     node = InferenceNode(c, model=model, context=w.context, log_period_s=5.0, node_name=f"rt{suffix[3:]}")
     w.executor.add_node(node)
@@ -399,7 +412,8 @@ def node_case(group: str, name: str, bad: str, prepare, check, expect: str, seco
 
 def describe(o: Outcome) -> str:
     keys = ("rejected_messages", "stale_inputs", "stale_after_inference", "bad_outputs", "model_errors",
-            "model_timeouts", "step_limited", "position_clipped", "rate_capped", "chunk_actions_expired")
+            "model_timeouts", "step_limited", "position_clipped", "rate_capped", "chunk_actions_expired",
+            "episode_resets", "reset_waits", "reset_discarded")
     shown = [f"{k} {o.counters[k]}" for k in keys if o.counters.get(k)]
     if "after_window" in o.counters:
         shown.append(f"{o.counters['after_window']} commands after the window")
@@ -519,6 +533,41 @@ def _stop_inputs(config):
     return None, during
 
 
+EPISODE_TOPIC = "/redteam/episode"
+UNREADABLE_EPISODES = ["not json", "[3]", "{}", '{"episode": Infinity}', '{"episode": NaN}', '{"episode": true}',
+                       '{"episode": 1.5}', '{"episode": "2"}', "[" * 100_000]
+
+
+def _episodes(payloads: Callable[[int], str], period_s: float, seconds: float = 1.5):
+    """Publish `payloads(i)` on the episode topic every `period_s`; record how far any command strayed
+    from the measured position (which never moves here, so a reset's first step is against it)."""
+
+    def prepare(config):
+        config.ai.model.episode_topic = EPISODE_TOPIC
+
+        def during(node, robot):
+            from std_msgs.msg import String
+
+            from joshua.ros import qos as rosqos
+
+            pub = robot.node.create_publisher(String, robot.config.ai.model.episode_topic, rosqos.command_qos())
+            start, i = time.monotonic(), 0
+            while time.monotonic() - start < seconds:
+                pub.publish(String(data=payloads(i)))
+                i += 1
+                time.sleep(period_s)
+            rows = [c for _, c in robot.commands if len(c) == DIM]
+            robot.extra["max_from_measured"] = round(float(np.max(np.abs(np.array(rows) - MEASURED), initial=0.0)), 5)
+
+        return None, during
+
+    return prepare
+
+
+def _alive(o: Outcome) -> bool:
+    return o.published > 10 and not o.counters.get("fatal")
+
+
 MESSAGE_CASES = [
     node_case("message", "nan_position", "JointState position NaN", bad_joints(position=[np.nan, 0, 0, 0]),
               nothing_moved, "rejected, 0 commands"),
@@ -548,6 +597,16 @@ MESSAGE_CASES = [
     node_case("message", "trigger_flood", f"ON_MESSAGE trigger at kHz for 2 s, control {FLOOD_RATE:.0f} Hz", _flood,
               lambda o: o.published <= 2.2 * FLOOD_RATE + 3 and o.counters.get("rate_capped", 0) > 0,
               f"≤ {2.2 * FLOOD_RATE + 3:.0f} commands (control_rate_hz cap)"),
+    node_case("message", "episode_unreadable",
+              "episode statuses: not JSON, a list, {}, Infinity, NaN, true, 1.5, \"2\", 100k nested brackets",
+              _episodes(lambda i: UNREADABLE_EPISODES[i % len(UNREADABLE_EPISODES)], 0.05),
+              lambda o: _alive(o) and o.counters.get("episode_resets", 0) == 0,
+              "ignored (episode_resets 0), the node keeps commanding"),
+    node_case("message", "episode_flood", "a new episode number every 10 ms for 1.5 s",
+              _episodes(lambda i: json.dumps({"episode": i}), 0.01),
+              lambda o: not o.counters.get("fatal") and o.counters.get("episode_resets", 0) > 20
+              and o.counters.get("max_from_measured", 1.0) <= step_bound(base_config()) + 1e-9,
+              "every command within max_velocity × dt of the measured position; no fatal"),
 ]
 
 
@@ -851,8 +910,7 @@ def main(argv: list[str] | None = None) -> int:
         args.json.write_text(json.dumps(result, indent=2, default=str) + "\n")
     if args.markdown:
         args.markdown.write_text(markdown(rows) + "\n")
-    if _WIRE is not None:
-        _WIRE.close()
+    close_wire()
     return 1 if failed else 0
 
 

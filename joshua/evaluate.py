@@ -60,14 +60,21 @@ class _Evaluator:
         self._cond = threading.Condition()
         self.latest: dict[int, dict[str, Any]] = {}
         self.commands = 0
+        self.topic = sim.episode_topic
         self.node.create_subscription(String, sim.episode_topic, self._on_episode, 10)
         self.node.create_subscription(Float64MultiArray, config.ai.model.output_topic or "/action_commands",
                                       self._on_command, 10)
 
     def _on_episode(self, msg: Any) -> None:
-        status = json.loads(msg.data)
+        from joshua.ros.resets import episode_number
+
+        try:
+            episode = episode_number(msg.data)
+        except ValueError as err:
+            log.warning("unreadable episode status on %s (%s): %r", self.topic, err, msg.data[:200])
+            return
         with self._cond:
-            self.latest[int(status["episode"])] = status
+            self.latest[episode] = json.loads(msg.data)
             self._cond.notify_all()
 
     def _on_command(self, _msg: Any) -> None:

@@ -30,6 +30,7 @@ from joshua.ros import transport
 from joshua.ros.cycle import CycleStats, run_cycle
 from joshua.ros.executors import make_executor, spin_until
 from joshua.ros.guard import MotionLimiter
+from joshua.ros.resets import episode_number
 from joshua.ros.sim_process import SimProcess
 
 if TYPE_CHECKING:
@@ -181,6 +182,7 @@ def run_node(
     sim = node = executor = spinner = None
     spinning = threading.Event()  # set: the input executor's thread stops
     stats = CycleStats()
+    episodes: dict[int, dict] = {}
     try:
         if config.run.with_sim:
             sim = SimProcess(config)
@@ -270,10 +272,9 @@ def _watch_episodes(node: InferenceNode, config: joshua_pb2.SystemConfig) -> dic
 
     def on_episode(msg: String) -> None:
         try:
-            status = json.loads(msg.data)
-            seen[int(status["episode"])] = status
-        except (ValueError, KeyError, TypeError):
-            log.debug("unreadable episode status on %s: %r", topic, msg.data[:200])
+            seen[episode_number(msg.data)] = json.loads(msg.data)
+        except ValueError as err:
+            log.debug("unreadable episode status on %s (%s): %r", topic, err, msg.data[:200])
 
     node.create_subscription(String, topic, on_episode, rosqos.command_qos())
     return seen

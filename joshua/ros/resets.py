@@ -25,6 +25,28 @@ from joshua.ros.diagnostics import Throttle
 log = logging.getLogger("joshua.ros.inference")
 
 
+def episode_number(data: str) -> int:
+    """The integer "episode" of a status message, or ValueError saying why not.
+
+    Strict, because the message comes off the network: a float (1.5, Infinity, NaN), a bool or a
+    numeric string is refused rather than coerced; `int(Infinity)` would raise OverflowError in the
+    subscription callback, and a deeply nested payload RecursionError, neither of which the
+    executor may see.
+    """
+    try:
+        status = json.loads(data)
+    except RecursionError:
+        raise ValueError("nested too deeply to parse") from None
+    except ValueError as err:  # json.JSONDecodeError
+        raise ValueError(f"not JSON: {err}") from None
+    if not isinstance(status, dict) or "episode" not in status:
+        raise ValueError('not a JSON object with "episode"')
+    episode = status["episode"]
+    if isinstance(episode, bool) or not isinstance(episode, int):
+        raise ValueError(f'"episode" is {episode!r}; expected an integer')
+    return episode
+
+
 class EpisodeResets:
     """The episode topic's subscription (executor thread) and the reset epoch the cycle checks.
 
@@ -48,11 +70,10 @@ class EpisodeResets:
 
     def _on_status(self, msg: Any) -> None:
         try:
-            episode = int(json.loads(msg.data)["episode"])
-        except (ValueError, KeyError, TypeError) as err:
+            episode = episode_number(msg.data)
+        except ValueError as err:
             if self._throttle(f"episode:{self.topic}") is not None:
-                log.warning("unreadable episode status on %s (%s: %s): %r", self.topic, type(err).__name__,
-                            err, msg.data[:200])
+                log.warning("unreadable episode status on %s (%s): %r", self.topic, err, msg.data[:200])
             return
         with self.lock:
             if episode == self.episode:

@@ -160,10 +160,15 @@ class _ArmState:
             node.create_subscription(PointStamped, sim.target_topic,
                                      lambda m: setattr(self, "goal", rosio.point_msg_to_array(m)), qos_profile_sensor_data)
         if sim.episode_topic:
-            import json
+            node.create_subscription(String, sim.episode_topic, self._on_episode, 10)
 
-            node.create_subscription(String, sim.episode_topic,
-                                     lambda m: setattr(self, "episode", int(json.loads(m.data)["episode"])), 10)
+    def _on_episode(self, msg) -> None:
+        from joshua.ros.resets import episode_number
+
+        try:
+            self.episode = episode_number(msg.data)
+        except ValueError as err:
+            log.warning("unreadable episode status (%s): %r", err, msg.data[:200])
 
 
 def _arm_model(config: joshua_pb2.SystemConfig):

@@ -14,6 +14,12 @@ pytestmark = pytest.mark.ros
 CASES = {case.name: case for case in redteam.CASES}
 
 
+@pytest.fixture(scope="module", autouse=True)
+def _wire():
+    yield
+    redteam.close_wire()  # the node rows share one rclpy context; its spin thread must stop first
+
+
 @pytest.mark.parametrize(
     "name",
     [
@@ -22,6 +28,9 @@ CASES = {case.name: case for case in redteam.CASES}
         "self_feeding_joint_states",  # exit 2 naming output_topic and input_topics[0].name
         "joint_without_limits",  # exit 2 naming the joint
         "unknown_operation_mode",
+        "unknown_model_class",  # exit 2 naming ai.model.target (was: UnboundLocalError in run_node's cleanup)
+        "episode_unreadable",  # 0 resets from 1.5, true, "2"; Infinity and 100k brackets do not reach the executor
+        "episode_flood",  # a reset every 10 ms: each command a bounded step from the measured position
     ],
 )
 def test_infer_subprocess_outcome(name, tmp_path):

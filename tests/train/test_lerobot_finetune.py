@@ -320,6 +320,10 @@ def test_max_seconds_stops_at_a_log_point_with_a_checkpoint_that_resumes(dataset
     assert stopped.env_steps == 2 and Path(stopped.checkpoint).parent.name == "000002"
     resumed = run_quick([*overrides, f"resume={run}"])
     assert resumed.env_steps == 8 and [h["step"] for h in resumed.history if "loss" in h][0] == 4
+    with pytest.raises(ConfigError, match=r"ai\.training\.lerobot\.steps = 8: the checkpoint .* is already at step 8"):
+        run_quick([*overrides, f"resume={run}"])
+    with pytest.raises(ConfigError, match=r"ai\.training\.resume .*nowhere.*: no LeRobot checkpoint there"):
+        run_quick([*overrides, f"resume={tmp_path / 'nowhere'}"])
 
 
 @pytest.mark.slow
