@@ -66,15 +66,15 @@ class _Evaluator:
                                       self._on_command, 10)
 
     def _on_episode(self, msg: Any) -> None:
-        from joshua.ros.resets import episode_number
+        from joshua.ros.resets import episode_status
 
         try:
-            episode = episode_number(msg.data)
+            status = episode_status(msg.data)
         except ValueError as err:
             log.warning("unreadable episode status on %s (%s): %r", self.topic, err, msg.data[:200])
             return
         with self._cond:
-            self.latest[episode] = json.loads(msg.data)
+            self.latest[status["episode"]] = status
             self._cond.notify_all()
 
     def _on_command(self, _msg: Any) -> None:

@@ -30,7 +30,7 @@ from joshua.ros import transport
 from joshua.ros.cycle import CycleStats, run_cycle
 from joshua.ros.executors import make_executor, spin_until
 from joshua.ros.guard import MotionLimiter
-from joshua.ros.resets import episode_number
+from joshua.ros.resets import episode_status
 from joshua.ros.sim_process import SimProcess
 
 if TYPE_CHECKING:
@@ -266,13 +266,12 @@ def _watch_episodes(node: InferenceNode, config: joshua_pb2.SystemConfig) -> dic
     seen: dict[int, dict] = {}
     if not topic:
         return seen
-    import json
-
     from std_msgs.msg import String
 
     def on_episode(msg: String) -> None:
         try:
-            seen[episode_number(msg.data)] = json.loads(msg.data)
+            status = episode_status(msg.data)
+            seen[status["episode"]] = status
         except ValueError as err:
             log.debug("unreadable episode status on %s (%s): %r", topic, err, msg.data[:200])
 

@@ -25,8 +25,8 @@ from joshua.ros.diagnostics import Throttle
 log = logging.getLogger("joshua.ros.inference")
 
 
-def episode_number(data: str) -> int:
-    """The integer "episode" of a status message, or ValueError saying why not.
+def episode_status(data: str) -> dict[str, Any]:
+    """A status message as a dict whose "episode" is an integer, or ValueError saying why not.
 
     Strict, because the message comes off the network: a float (1.5, Infinity, NaN), a bool or a
     numeric string is refused rather than coerced; `int(Infinity)` would raise OverflowError in the
@@ -44,7 +44,7 @@ def episode_number(data: str) -> int:
     episode = status["episode"]
     if isinstance(episode, bool) or not isinstance(episode, int):
         raise ValueError(f'"episode" is {episode!r}; expected an integer')
-    return episode
+    return status
 
 
 class EpisodeResets:
@@ -70,7 +70,7 @@ class EpisodeResets:
 
     def _on_status(self, msg: Any) -> None:
         try:
-            episode = episode_number(msg.data)
+            episode = episode_status(msg.data)["episode"]
         except ValueError as err:
             if self._throttle(f"episode:{self.topic}") is not None:
                 log.warning("unreadable episode status on %s (%s): %r", self.topic, err, msg.data[:200])

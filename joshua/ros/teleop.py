@@ -163,10 +163,10 @@ class _ArmState:
             node.create_subscription(String, sim.episode_topic, self._on_episode, 10)
 
     def _on_episode(self, msg) -> None:
-        from joshua.ros.resets import episode_number
+        from joshua.ros.resets import episode_status
 
         try:
-            self.episode = episode_number(msg.data)
+            self.episode = episode_status(msg.data)["episode"]
         except ValueError as err:
             log.warning("unreadable episode status (%s): %r", err, msg.data[:200])
 
