@@ -28,6 +28,7 @@ import numpy as np
 from joshua.config.data_store import TELEOPS
 from joshua.proto import joshua_pb2
 from joshua.ros import transport
+from joshua.ros.resets import episode_status
 
 log = logging.getLogger(__name__)
 
@@ -163,8 +164,6 @@ class _ArmState:
             node.create_subscription(String, sim.episode_topic, self._on_episode, 10)
 
     def _on_episode(self, msg) -> None:
-        from joshua.ros.resets import episode_status
-
         try:
             self.episode = episode_status(msg.data)["episode"]
         except ValueError as err:

@@ -1,5 +1,6 @@
-"""Exit codes as a user sees them: `infer.py --config` in a real subprocess, through the red-team
-table's own rows (bench/redteam.py), so the table and the tests cannot disagree."""
+"""Red-team rows (bench/redteam.py) as tests, so the table and the tests cannot disagree: config and
+run rows are `infer.py --config` in a real subprocess (exit codes as a user sees them), node rows a
+real InferenceNode on a private ROS 2 domain beside the table's harness robot."""
 
 from __future__ import annotations
 
@@ -33,7 +34,7 @@ def _wire():
         "episode_flood",  # a reset every 10 ms: each command a bounded step from the measured position
     ],
 )
-def test_infer_subprocess_outcome(name, tmp_path):
+def test_red_team_row_behaves_safely(name, tmp_path):
     case = CASES[name]
     outcome = case.run(tmp_path)
     assert case.check(outcome), f"{name}: expected {case.expect}; got rc={outcome.exit_code}: {outcome.outcome}"
