@@ -538,9 +538,11 @@ UNREADABLE_EPISODES = ["not json", "[3]", "{}", '{"episode": Infinity}', '{"epis
                        '{"episode": 1.5}', '{"episode": "2"}', "[" * 100_000]
 
 
-def _episodes(payloads: Callable[[int], str], period_s: float, seconds: float = 1.5):
-    """Publish `payloads(i)` on the episode topic every `period_s`; record how far any command strayed
-    from the measured position (which never moves here, so a reset's first step is against it)."""
+def _episodes(payloads: Callable[[int], str], period_s: float, seconds: float = 1.5, last: str | None = None):
+    """Publish `payloads(i)` on the episode topic every `period_s`, then `last` if given; record how
+    far any command strayed from the measured position (which never moves here, so a reset's first
+    step is against it). Publishing starts once the node's subscription has matched: a row whose
+    statuses reach nobody would pass for the wrong reason."""
 
     def prepare(config):
         config.ai.model.episode_topic = EPISODE_TOPIC
@@ -551,11 +553,17 @@ def _episodes(payloads: Callable[[int], str], period_s: float, seconds: float = 
             from joshua.ros import qos as rosqos
 
             pub = robot.node.create_publisher(String, robot.config.ai.model.episode_topic, rosqos.command_qos())
+            matched = time.monotonic() + 10.0
+            while pub.get_subscription_count() < 1 and time.monotonic() < matched:
+                time.sleep(0.01)
             start, i = time.monotonic(), 0
             while time.monotonic() - start < seconds:
                 pub.publish(String(data=payloads(i)))
                 i += 1
                 time.sleep(period_s)
+            if last is not None:
+                pub.publish(String(data=last))
+                time.sleep(0.3)  # delivered, and the node has commanded after it
             rows = [c for _, c in robot.commands if len(c) == DIM]
             robot.extra["max_from_measured"] = round(float(np.max(np.abs(np.array(rows) - MEASURED), initial=0.0)), 5)
 
@@ -598,10 +606,10 @@ MESSAGE_CASES = [
               lambda o: o.published <= 2.2 * FLOOD_RATE + 3 and o.counters.get("rate_capped", 0) > 0,
               f"≤ {2.2 * FLOOD_RATE + 3:.0f} commands (control_rate_hz cap)"),
     node_case("message", "episode_unreadable",
-              "episode statuses: not JSON, a list, {}, Infinity, NaN, true, 1.5, \"2\", 100k nested brackets",
-              _episodes(lambda i: UNREADABLE_EPISODES[i % len(UNREADABLE_EPISODES)], 0.05),
-              lambda o: _alive(o) and o.counters.get("episode_resets", 0) == 0,
-              "ignored (episode_resets 0), the node keeps commanding"),
+              "episode statuses: not JSON, a list, {}, Infinity, NaN, true, 1.5, \"2\", 100k nested brackets; then one valid status",
+              _episodes(lambda i: UNREADABLE_EPISODES[i % len(UNREADABLE_EPISODES)], 0.05, last='{"episode": 7}'),
+              lambda o: _alive(o) and o.counters.get("episode_resets", 0) == 1,
+              "ignored: the one valid status sent after them is the only reset; the node keeps commanding"),
     node_case("message", "episode_flood", "a new episode number every 10 ms for 1.5 s",
               _episodes(lambda i: json.dumps({"episode": i}), 0.01),
               lambda o: not o.counters.get("fatal") and o.counters.get("episode_resets", 0) > 20

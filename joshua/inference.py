@@ -183,6 +183,7 @@ def run_node(
     spinning = threading.Event()  # set: the input executor's thread stops
     stats = CycleStats()
     episodes: dict[int, dict] = {}
+    watch = None
     try:
         if config.run.with_sim:
             sim = SimProcess(config)
@@ -194,7 +195,10 @@ def run_node(
             max_cycles=config.run.max_cycles,
         )
         stats = node.stats
-        episodes = _watch_episodes(node, config)
+        topic = config.robot.sim.episode_topic if config.robot.HasField("sim") else ""
+        if topic:
+            watch = _EpisodeWatch(node, topic, counting=sim is not None)
+            episodes = watch.seen
         # Everything built so far (imports, model, node) lives as long as the process: move it out
         # of the cyclic collector's reach, so a full collection during a cycle walks only what the
         # cycles allocate (~0.01 ms) instead of ~30k objects (~5–15 ms, a p99 spike at 200 Hz).
@@ -222,6 +226,8 @@ def run_node(
                 stop.set()
         if not stop.is_set():
             node.start()
+            if watch is not None:
+                watch.counting = True
             deadline = time.monotonic() + config.run.duration_s if config.run.duration_s else float("inf")
             while not stop.is_set() and not node.done.is_set() and time.monotonic() < deadline:
                 if sim is not None and not sim.alive():
@@ -260,23 +266,32 @@ def run_node(
     return stats
 
 
-def _watch_episodes(node: InferenceNode, config: joshua_pb2.SystemConfig) -> dict[int, dict]:
-    """The sim's episode verdicts (robot.sim.episode_topic, JSON per state change), by episode."""
-    topic = config.robot.sim.episode_topic if config.robot.HasField("sim") else ""
-    seen: dict[int, dict] = {}
-    if not topic:
-        return seen
-    from std_msgs.msg import String
+class _EpisodeWatch:
+    """The sim's episode verdicts (robot.sim.episode_topic, JSON per state change), by episode.
 
-    def on_episode(msg: String) -> None:
+    The topic is latched (`rosqos.status_qos`), so a verdict published before discovery matched
+    the subscription still arrives. A sim this run started judges only this run's episodes; from a
+    sim that outlives runs, what arrives before the node starts commanding (the latched status of
+    an earlier run) is left out: `counting` is set when the node starts.
+    """
+
+    def __init__(self, node: InferenceNode, topic: str, *, counting: bool):
+        from std_msgs.msg import String
+
+        self.topic = topic
+        self.seen: dict[int, dict] = {}
+        self.counting = counting
+        node.create_subscription(String, topic, self._on_status, rosqos.status_qos())
+
+    def _on_status(self, msg) -> None:
+        if not self.counting:
+            return
         try:
             status = episode_status(msg.data)
-            seen[status["episode"]] = status
         except ValueError as err:
-            log.debug("unreadable episode status on %s (%s): %r", topic, err, msg.data[:200])
-
-    node.create_subscription(String, topic, on_episode, rosqos.command_qos())
-    return seen
+            log.debug("unreadable episode status on %s (%s): %r", self.topic, err, msg.data[:200])
+            return
+        self.seen[status["episode"]] = status
 
 
 def task_metrics(sim_metrics: Path | None, episodes: dict[int, dict]) -> dict[str, float | int]:

@@ -8,6 +8,9 @@
   publishers, so that is left to an explicit `durability: TRANSIENT_LOCAL`).
 * Commands (the node's output, the sim robot's command input): reliable, keep-last 10, volatile —
   the profile ros2_control's controllers use (SystemDefaultsQoS).
+* Status topics (the sim robot's episode status): reliable, keep-last 1, transient-local — a state,
+  so a subscriber that matches late (discovery takes a moment after a process starts) still gets
+  the current one; volatile subscribers match it too and see only what follows.
 """
 
 from __future__ import annotations
@@ -54,6 +57,11 @@ def input_qos(topic: joshua_pb2.TopicConfig):
 def command_qos(config: QosConfig | None = None):
     """QoS for command topics (the node's output, the sim robot's input)."""
     return make_qos(config, best_effort=False, depth=COMMAND_DEPTH)
+
+
+def status_qos():
+    """QoS for a latched status topic (publisher and the subscribers that want the current state)."""
+    return make_qos(QosConfig(durability=QosConfig.TRANSIENT_LOCAL), best_effort=False, depth=1)
 
 
 def sensor_publisher_qos(depth: int = 2):

@@ -426,7 +426,7 @@ class SimRobotNode(_Node):
         self.episodes = TaskEpisodes(self.sim, sim_cfg.episode_task, seed=int(sim_cfg.seed), episode_s=sim_cfg.episode_s)
         self._object_pub = (self.create_publisher(Float64MultiArray, sim_cfg.object_topic, rosqos.sensor_publisher_qos(1))
                             if sim_cfg.object_topic else None)
-        self._episode_pub = (self.create_publisher(String, sim_cfg.episode_topic, rosqos.command_qos())
+        self._episode_pub = (self.create_publisher(String, sim_cfg.episode_topic, rosqos.status_qos())
                              if sim_cfg.episode_topic else None)
         self._episode_msg, self._json = String, json
         self._last_state = None
@@ -541,9 +541,11 @@ class SimRobotNode(_Node):
             while not self._stop.is_set():
                 now = time.monotonic()
                 wanted = int((now - start) / dt)
-                if wanted - steps > int(0.1 / dt):  # more than 0.1 s behind: drop the backlog
+                backlog = max(1, int(0.1 / dt))
+                if wanted - steps > backlog:  # more than 0.1 s behind: drop what is older than 0.1 s
+                    # (sim time then runs slower than the wall clock, but by 0.1 s per loop at most)
                     self.lag_events += 1
-                    steps = wanted - 1
+                    steps = wanted - backlog
                 with self._lock:
                     if self._goal_pub is not None and self._goal_period and now >= next_goal:
                         self.sim.set_goal(self._goal_rng.uniform(*self._goal_box))

@@ -110,3 +110,22 @@ def test_deploy_summary_counts_the_episodes_the_sim_judged(tmp_path):
     summary = _infer(tmp_path, "robot=sim_arm_pick_place", "robot.sim.episode_s=1.5", "run.duration_s=5")
     assert summary["episodes_ended"] >= 1 and summary["episodes_success"] == 0  # random noise places nothing
     assert "goal_distance_end_m" in summary  # the box to its goal
+
+
+def test_a_verdict_published_before_the_watch_matched_still_counts(graph):
+    """The episode topic is latched: a subscriber that matches after the verdict (discovery
+    takes a moment on a loaded machine) still gets it, so the summary does not miss the episode."""
+    from joshua.inference import _EpisodeWatch
+
+    config = compose_system_config("infer", ["robot=sim_arm_pick_place", "robot.sim.episode_s=0.3"])
+    for cam in config.robot.cameras:
+        cam.width, cam.height, cam.fps = 32, 32, 5
+    sim = SimRobotNode(config, context=graph.context, node_name="latched_sim")
+    graph.add(sim)
+    try:
+        assert wait_until(lambda: sim._last_state == (0, "timeout"), 20)  # published, nobody listening
+        watch = _EpisodeWatch(graph.node("latched_watch"), config.robot.sim.episode_topic, counting=True)
+        assert wait_until(lambda: watch.seen.get(0, {}).get("state") == "timeout", 10)
+        assert watch.seen[0]["success"] is False
+    finally:
+        graph.remove(sim)

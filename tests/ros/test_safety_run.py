@@ -30,7 +30,7 @@ def _wire():
         "joint_without_limits",  # exit 2 naming the joint
         "unknown_operation_mode",
         "unknown_model_class",  # exit 2 naming ai.model.target (was: UnboundLocalError in run_node's cleanup)
-        "episode_unreadable",  # 0 resets from 1.5, true, "2"; Infinity and 100k brackets do not reach the executor
+        "episode_unreadable",  # no reset from 1.5, true, "2"; Infinity and 100k brackets do not reach the executor
         "episode_flood",  # a reset every 10 ms: each command a bounded step from the measured position
     ],
 )
