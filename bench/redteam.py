@@ -539,10 +539,11 @@ UNREADABLE_EPISODES = ["not json", "[3]", "{}", '{"episode": Infinity}', '{"epis
 
 
 def _episodes(payloads: Callable[[int], str], period_s: float, seconds: float = 1.5, last: str | None = None):
-    """Publish `payloads(i)` on the episode topic every `period_s`, then `last` if given; record how
-    far any command strayed from the measured position (which never moves here, so a reset's first
-    step is against it). Publishing starts once the node's subscription has matched: a row whose
-    statuses reach nobody would pass for the wrong reason."""
+    """Publish `payloads(i)` on the episode topic every `period_s`, then `last` if given; record the
+    largest step of any command from where the guard may anchor it: the measured position (which
+    never moves here: a reset's first step is against it) or the command before. Publishing starts
+    once the node's subscription has matched: a row whose statuses reach nobody would pass for the
+    wrong reason."""
 
     def prepare(config):
         config.ai.model.episode_topic = EPISODE_TOPIC
@@ -562,10 +563,17 @@ def _episodes(payloads: Callable[[int], str], period_s: float, seconds: float = 
                 i += 1
                 time.sleep(period_s)
             if last is not None:
+                resets = node.stats.episode_resets
                 pub.publish(String(data=last))
-                time.sleep(0.3)  # delivered, and the node has commanded after it
-            rows = [c for _, c in robot.commands if len(c) == DIM]
-            robot.extra["max_from_measured"] = round(float(np.max(np.abs(np.array(rows) - MEASURED), initial=0.0)), 5)
+                deadline = time.monotonic() + 10.0
+                while node.stats.episode_resets == resets and time.monotonic() < deadline:
+                    time.sleep(0.01)
+                time.sleep(0.1)  # and the node commands after it
+            rows = np.array([c for _, c in robot.commands if len(c) == DIM]).reshape(-1, DIM)
+            before = np.vstack([MEASURED[None, :DIM], rows[:-1]])
+            steps = np.minimum(np.abs(rows - MEASURED).max(axis=1, initial=0.0),
+                               np.abs(rows - before).max(axis=1, initial=0.0))
+            robot.extra["max_from_anchor"] = round(float(steps.max(initial=0.0)), 5)
 
         return None, during
 
@@ -613,8 +621,8 @@ MESSAGE_CASES = [
     node_case("message", "episode_flood", "a new episode number every 10 ms for 1.5 s",
               _episodes(lambda i: json.dumps({"episode": i}), 0.01),
               lambda o: not o.counters.get("fatal") and o.counters.get("episode_resets", 0) > 20
-              and o.counters.get("max_from_measured", 1.0) <= step_bound(base_config()) + 1e-9,
-              "every command within max_velocity × dt of the measured position; no fatal"),
+              and o.counters.get("max_from_anchor", 1.0) <= step_bound(base_config()) + 1e-9,
+              "every command within max_velocity × dt of the measured position or the command before; no fatal"),
 ]
 
 

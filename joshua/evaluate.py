@@ -53,6 +53,8 @@ class _Evaluator:
         from std_msgs.msg import Float64MultiArray, String
         from std_srvs.srv import Trigger
 
+        from joshua.ros import qos as rosqos
+
         self.node = Node("evaluator", context=context)
         sim = config.robot.sim
         self.reset = self.node.create_client(Trigger, sim.reset_service)
@@ -61,7 +63,9 @@ class _Evaluator:
         self.latest: dict[int, dict[str, Any]] = {}
         self.commands = 0
         self.topic = sim.episode_topic
-        self.node.create_subscription(String, sim.episode_topic, self._on_episode, 10)
+        # latched: a verdict published before discovery matched this subscription still arrives
+        self.node.create_subscription(String, sim.episode_topic, self._on_episode,
+                                      rosqos.status_qos(rosqos.COMMAND_DEPTH))
         self.node.create_subscription(Float64MultiArray, config.ai.model.output_topic or "/action_commands",
                                       self._on_command, 10)
 

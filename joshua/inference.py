@@ -281,7 +281,7 @@ class _EpisodeWatch:
         self.topic = topic
         self.seen: dict[int, dict] = {}
         self.counting = counting
-        node.create_subscription(String, topic, self._on_status, rosqos.status_qos())
+        node.create_subscription(String, topic, self._on_status, rosqos.status_qos(rosqos.COMMAND_DEPTH))
 
     def _on_status(self, msg) -> None:
         if not self.counting:

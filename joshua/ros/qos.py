@@ -59,9 +59,11 @@ def command_qos(config: QosConfig | None = None):
     return make_qos(config, best_effort=False, depth=COMMAND_DEPTH)
 
 
-def status_qos():
-    """QoS for a latched status topic (publisher and the subscribers that want the current state)."""
-    return make_qos(QosConfig(durability=QosConfig.TRANSIENT_LOCAL), best_effort=False, depth=1)
+def status_qos(depth: int = 1):
+    """QoS for a latched status topic: the publisher keeps the current status (depth 1) for
+    subscribers that match late; a subscriber that wants it takes this with a deeper queue
+    (COMMAND_DEPTH), so two statuses in quick succession do not overwrite one another unread."""
+    return make_qos(QosConfig(durability=QosConfig.TRANSIENT_LOCAL), best_effort=False, depth=depth)
 
 
 def sensor_publisher_qos(depth: int = 2):

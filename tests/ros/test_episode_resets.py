@@ -9,6 +9,7 @@ its queued chunk, the step limit's last command, a model call in flight on the o
 from __future__ import annotations
 
 import json
+import threading
 import time
 
 import numpy as np
@@ -116,11 +117,12 @@ def test_a_result_computed_on_the_old_episode_is_discarded(run):
     config.ai.model.max_input_age_ms = 2000.0  # the slow call must not be refused as stale instead
     config.ai.model.model_deadline_ms = 3000.0
     calls = []
+    reset_seen = threading.Event()
 
     def slow_on_second(i, obs):
         calls.append(i)
         if i == 2:
-            time.sleep(0.6)
+            reset_seen.wait(3.0)  # returns only once the node has seen episode 2
         return echo_chunk(i, obs)
 
     model = ScriptedModel(slow_on_second)
@@ -128,7 +130,10 @@ def test_a_result_computed_on_the_old_episode_is_discarded(run):
     ep = Episodes(h, node)
     ep.reset(1, [0.1, 0.2, 0.01])
     assert wait_until(lambda: 2 in calls, 10)  # the second call is in flight, on episode 1's pose
+    epoch = node.resets.epoch
     _, before = ep.reset(2, [-0.4, 0.0, 0.0])
+    assert wait_until(lambda: node.resets.epoch > epoch, 5)
+    reset_seen.set()
     assert wait_until(lambda: any(m.data[0] == -0.4 for m in h.outputs[before:]), 5)
     after = [m.data[0] for m in h.outputs[before:]]
     assert set(after) == {-0.4}, after[:5]

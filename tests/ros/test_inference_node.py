@@ -396,8 +396,9 @@ def test_on_message_runs_one_cycle_per_trigger(run):
     config = make_config(prefix(), trigger="on_message", rate=30.0)
     node, h = run(config, ScriptedModel(constant(0.0)), stream=False)
     assert wait_until(lambda: h.joints.get_subscription_count() >= 1)
-    for _ in range(5):
-        h.publish_joints()
+    for k in range(1, 6):  # the trigger keeps only its newest sample: each one once the last has run,
+        h.publish_joints()  # and more than 1/control_rate_hz after it (faster ones are rate-capped)
+        assert wait_until(lambda k=k: len(h.outputs) >= k)
         time.sleep(0.05)
     assert wait_until(lambda: len(h.outputs) == 5)
     time.sleep(0.2)

@@ -7,6 +7,7 @@ test checks what reaches the wire, the counters, and /diagnostics.
 from __future__ import annotations
 
 import logging
+import threading
 import time
 
 import numpy as np
@@ -194,13 +195,11 @@ def test_malformed_model_outputs_are_counted_and_skipped_never_published(run):
 
 
 def test_a_hung_model_turns_diagnostics_error_and_nothing_is_commanded(run):
-    release = []
+    release = threading.Event()
 
     def script(i, obs):
         if i == 5:
-            deadline = time.monotonic() + 3.0
-            while time.monotonic() < deadline and not release:
-                time.sleep(0.01)
+            release.wait(30)  # until the test has seen what a hung call does (30 s: never in the way)
         return {"actions": np.zeros(len(JOINTS))}
 
     config = make_config(prefix())
@@ -217,7 +216,7 @@ def test_a_hung_model_turns_diagnostics_error_and_nothing_is_commanded(run):
     )
     time.sleep(0.3)
     assert len(h.outputs) == hung_at  # nothing while the call is in flight
-    release.append(True)
+    release.set()
     assert wait_until(lambda: len(h.outputs) >= hung_at + 3, 5)  # recovers with fresh cycles
     assert node.stats.model_timeouts == 1
     assert any("past its deadline" in r for r in node.stats.skip_reasons)
@@ -268,14 +267,17 @@ def test_images_that_differ_from_the_configured_camera(run, policy):
     assert wait_until(lambda: front.get_subscription_count() >= 1)
     big = np.zeros((12, 16, 3), np.uint8)
     front.publish(rosio.array_to_image_msg(big, "rgb8", stamp=time.time()))
-    time.sleep(0.2)  # the camera subscription keeps only the newest sample
+    # the camera subscription keeps only the newest sample: the second image goes once the first was taken
+    if policy == "REJECT":
+        assert wait_until(lambda: node.stats.rejected_messages >= 1)
+    else:
+        assert wait_until(lambda: model.observations and "front" in model.observations[-1].images)
+        assert model.observations[-1].images["front"].shape == (6, 8, 3)
     front.publish(rosio.array_to_image_msg(np.zeros((6, 8, 3), np.uint8), "bgr8", stamp=time.time()))
     if policy == "REJECT":
         assert wait_until(lambda: node.stats.rejected_messages >= 2)
         assert node.cache.get(config.robot.cameras[0].topic) is None
     else:
-        assert wait_until(lambda: model.observations and "front" in model.observations[-1].images)
-        assert model.observations[-1].images["front"].shape == (6, 8, 3)
         assert wait_until(lambda: node.stats.rejected_messages >= 1)  # the encoding still must match
 
 
