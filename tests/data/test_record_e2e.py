@@ -50,7 +50,7 @@ def test_record_py_with_the_sim_writes_a_dataset_lerobot_loads(tmp_path, repo_ro
     root = tmp_path / "ds"
     result = subprocess.run(
         record_cmd(root, tmp_path / "run", "ai.data_store.num_episodes=2"),
-        cwd=repo_root, capture_output=True, text=True, timeout=180, env=env(),
+        cwd=repo_root, capture_output=True, text=True, timeout=400, env=env(),
     )
     assert result.returncode == 0, result.stdout[-3000:] + result.stderr[-3000:]
     ds = LeRobotDataset("test/e2e", root=root)
@@ -73,7 +73,7 @@ def test_sigkill_of_record_py_then_restart_continues(tmp_path, repo_root):
         cwd=repo_root, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env(),
     )
     saved: list[int] = []
-    deadline = time.monotonic() + 150
+    deadline = time.monotonic() + 400  # a loaded 2-core machine took 85–122 s to start it
     try:
         for line in proc.stdout:
             match = SAVED.search(line)
@@ -90,7 +90,7 @@ def test_sigkill_of_record_py_then_restart_continues(tmp_path, repo_root):
 
     result = subprocess.run(
         record_cmd(root, tmp_path / "run2", "ai.data_store.num_episodes=1"),
-        cwd=repo_root, capture_output=True, text=True, timeout=180, env=env(),
+        cwd=repo_root, capture_output=True, text=True, timeout=400, env=env(),
     )
     assert result.returncode == 0, result.stdout[-3000:] + result.stderr[-3000:]
     resumed = [int(m) for m in SAVED.findall(result.stdout + result.stderr)]
@@ -119,7 +119,7 @@ def test_sigint_even_when_ignored_at_start_and_sigterm_save_or_discard_then_exit
     )
     lines: list[str] = []
     try:
-        deadline = time.monotonic() + 150
+        deadline = time.monotonic() + 400  # a loaded 2-core machine took 85–122 s to start it
         for line in proc.stdout:
             lines.append(line)
             if "recording episode 0" in line:

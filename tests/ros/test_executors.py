@@ -3,7 +3,6 @@ spin loop that delivers messages, idles without burning a core and stops when to
 
 from __future__ import annotations
 
-import resource
 import threading
 import time
 
@@ -54,10 +53,12 @@ def test_spin_until_delivers_idles_and_stops(monkeypatch):
             pub.publish(String(data="hello"))
             time.sleep(0.05)
         assert got and got[0] == "hello"
-        before = resource.getrusage(resource.RUSAGE_SELF)
+        # the spinner thread's own CPU time: the process's would count whatever else the test
+        # worker's earlier tests left running
+        clock = time.pthread_getcpuclockid(spinner.ident)
+        before = time.clock_gettime(clock)
         time.sleep(1.0)
-        after = resource.getrusage(resource.RUSAGE_SELF)
-        cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
+        cpu = time.clock_gettime(clock) - before
         assert cpu < 0.3, f"idle spinning used {cpu:.2f} s of CPU in 1 s"
         started = time.monotonic()
         stop.set()

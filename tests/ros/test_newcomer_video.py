@@ -50,7 +50,10 @@ def test_video_starts_at_the_first_command_and_goal_distance_is_sampled(graph, t
     commands = probe.create_publisher(Float64MultiArray, config.robot.command_topic, rosqos.command_qos())
     try:
         assert wait_until(lambda: sim.frames_published > 0 and commands.get_subscription_count() >= 1, 20)
-        time.sleep(3.0)  # the "model loading": the arm idles, the video must not show it
+        # the "model loading": the arm idles (≥ 3 s), the video must not show it
+        idle_since = time.monotonic()
+        assert wait_until(lambda: sim.frames_published >= (2 * FPS + 1) * len(config.robot.cameras), 20)
+        time.sleep(max(0.0, 3.0 - (time.monotonic() - idle_since)))
         idle_front_frames = sim.frames_published // len(config.robot.cameras)
         target = sim.positions()
         target[0] += 0.4

@@ -108,7 +108,7 @@ def test_after_a_stale_period_the_first_command_steps_from_the_measured_position
     assert wait_until(lambda: len(h.outputs) >= 10)
     h.node.destroy_timer(h.timer)  # the robot goes silent ...
     assert wait_until(lambda: node.stats.stale_inputs >= 3)
-    time.sleep(0.3)  # let commands already on the wire arrive
+    assert wait_until(lambda: len(h.outputs) >= node.stats.actions_published)  # what was on the wire arrived
     count = len(h.outputs)
     moved = (-0.6, -0.3, 0.0)  # ... and is moved by hand meanwhile
     h.timer = h.node.create_timer(0.01, lambda: h.publish_joints(moved))
@@ -123,11 +123,14 @@ def test_freshness_is_on_by_default_and_inputs_stopping_stops_the_commands(run):
     config = finalize(config)
     assert config.ai.model.max_input_age_ms == 500.0
     node, h = run(config, ScriptedModel(constant(0.0)))
+    sent_at = []  # when the node sent each command (the harness's receipt could lag on a busy machine)
+    send = node.commands.send
+    node.commands.send = lambda msg, action: (sent_at.append(time.monotonic()), send(msg, action))
     assert wait_until(lambda: len(h.outputs) >= 5)
     h.node.destroy_timer(h.timer)
     stopped = time.monotonic()
     assert wait_until(lambda: node.stats.stale_inputs >= 3, 5)
-    late = [t for t in h.output_times if t > stopped + 0.5 + 0.25]  # window + delivery slack on a busy machine
+    late = [t for t in sent_at if t > stopped + 0.5 + 0.1]  # the window (stamps), and a few 30 Hz cycles
     assert late == [], f"{len(late)} commands after the freshness window"
 
 
