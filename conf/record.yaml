@@ -7,6 +7,7 @@ defaults:
   - robot: sim_arm
   - data_store: lerobot   # each option is `# @package ai.data_store`, so `data_store=parquet` works
   - _self_
+  - experiment: null      # conf/experiment/record_*.yaml: a whole recording setup (record_pick_place)
 
 operation_mode: DATA_COLLECTION
 

@@ -24,6 +24,8 @@ ON_INTERRUPT = ("discard", "save")
 TELEOPS = ("", "scripted", "keyboard", "ee_keyboard", "gamepad", "expert")  # joshua/ros/teleop.py builds each
 VIDEO_CODECS = ("", "libsvtav1", "h264", "hevc", "libaom-av1", "auto")
 CLOUD_URL = re.compile(r"^[a-z][a-z0-9+.-]*://.+")
+# environment_state message types → how many values each holds (None: as many as its names)
+ENVIRONMENT_STATE_TYPES = {"std_msgs/Float64MultiArray": None, "geometry_msgs/PointStamped": 3}
 
 
 def apply_data_store_defaults(config: joshua_pb2.SystemConfig) -> None:
@@ -120,3 +122,26 @@ def validate_data_store(config: joshua_pb2.SystemConfig) -> None:
     _require(bool(robot.command_topic), "robot.command_topic is required: the recorder records it as the action")
     for i, cam in enumerate(robot.cameras):
         _require(cam.width > 0 and cam.height > 0, f"robot.cameras[{i}] ({cam.name}): width and height are required to record it")
+    _validate_environment_state(store)
+
+
+def _validate_environment_state(store: joshua_pb2.DataStoreConfig) -> None:
+    seen: set[str] = set()
+    for i, source in enumerate(store.environment_state):
+        p = f"ai.data_store.environment_state[{i}]"
+        _require(source.topic.startswith("/"), f"{p}.topic {source.topic!r} must be an absolute topic name")
+        _require(
+            source.msg_type in ENVIRONMENT_STATE_TYPES,
+            f"{p}.msg_type {source.msg_type!r} ({source.topic}) is not supported; allowed: "
+            + ", ".join(ENVIRONMENT_STATE_TYPES),
+        )
+        size = ENVIRONMENT_STATE_TYPES[source.msg_type]
+        _require(len(source.names) > 0, f"{p}.names is empty ({source.topic}): one name per value it holds")
+        _require(
+            size is None or len(source.names) == size,
+            f"{p}.names has {len(source.names)} names but a {source.msg_type} holds {size} values",
+        )
+        for name in source.names:
+            _require(bool(name) and name not in seen,
+                     f"{p}.names: {name!r} is {'empty' if not name else 'already a name of the environment state'}")
+            seen.add(name)

@@ -18,6 +18,7 @@ import numpy as np
 from joshua.proto import joshua_pb2
 
 DEFAULT_FPS = 30.0
+ENV_STATE_KEY = "observation.environment_state"  # LeRobot's key for world state (ACT and diffusion read it)
 
 
 class StorageError(RuntimeError):
@@ -42,13 +43,15 @@ class CameraSpec:
 
 @dataclass(frozen=True)
 class DatasetSchema:
-    """What one frame holds: the cameras, the state names and the action names, at `fps`."""
+    """What one frame holds: the cameras, the state names, the action names and the environment
+    state names (none: frames carry no environment state), at `fps`."""
 
     fps: float
     cameras: tuple[CameraSpec, ...]
     state_names: tuple[str, ...]
     action_names: tuple[str, ...]
     robot_type: str = ""
+    env_state_names: tuple[str, ...] = ()
 
     @classmethod
     def from_config(cls, config: joshua_pb2.SystemConfig) -> DatasetSchema:
@@ -64,16 +67,21 @@ class DatasetSchema:
             state_names=joints,
             action_names=joints,
             robot_type=store.metadata.get("robot_type", "") or robot.name,
+            env_state_names=tuple(name for source in store.environment_state for name in source.names),
         )
 
     def to_dict(self) -> dict:
-        return {
+        data = {
             "fps": self.fps,
             "robot_type": self.robot_type,
             "cameras": [{"name": c.name, "height": c.height, "width": c.width, "channels": c.channels} for c in self.cameras],
             "state_names": list(self.state_names),
             "action_names": list(self.action_names),
         }
+        # only when there is one: a dataset without environment state keeps the info.json it always had
+        if self.env_state_names:
+            data["env_state_names"] = list(self.env_state_names)
+        return data
 
     @classmethod
     def from_dict(cls, data: dict) -> DatasetSchema:
@@ -83,6 +91,7 @@ class DatasetSchema:
             state_names=tuple(data["state_names"]),
             action_names=tuple(data["action_names"]),
             robot_type=data.get("robot_type", ""),
+            env_state_names=tuple(data.get("env_state_names", ())),
         )
 
     def check_frame(self, frame: Frame) -> None:
@@ -99,21 +108,35 @@ class DatasetSchema:
             raise ValueError(f"observation.state has shape {frame.state.shape}, expected ({len(self.state_names)},)")
         if frame.action.shape != (len(self.action_names),):
             raise ValueError(f"action has shape {frame.action.shape}, expected ({len(self.action_names)},)")
+        if not self.env_state_names:
+            if frame.env_state is not None:
+                raise ValueError(
+                    f"frame has {ENV_STATE_KEY} of shape {frame.env_state.shape}, but the dataset records none "
+                    "(data_store.environment_state is empty)"
+                )
+        elif frame.env_state is None:
+            raise ValueError(f"frame has no {ENV_STATE_KEY} (expected {len(self.env_state_names)} values: {list(self.env_state_names)})")
+        elif frame.env_state.shape != (len(self.env_state_names),):
+            raise ValueError(f"{ENV_STATE_KEY} has shape {frame.env_state.shape}, expected ({len(self.env_state_names)},)")
 
 
 @dataclass
 class Frame:
-    """One synchronised sample: camera images (HxWxC uint8), joint state, commanded action, task."""
+    """One synchronised sample: camera images (HxWxC uint8), joint state, commanded action, task,
+    and the environment state (world state such as object poses) when the dataset records one."""
 
     images: dict[str, np.ndarray]
     state: np.ndarray
     action: np.ndarray
     task: str = ""
     stamp: float = field(default_factory=time.time)  # capture time (s since the epoch)
+    env_state: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         self.state = np.asarray(self.state, dtype=np.float32)
         self.action = np.asarray(self.action, dtype=np.float32)
+        if self.env_state is not None:
+            self.env_state = np.asarray(self.env_state, dtype=np.float32)
 
 
 @dataclass
@@ -127,6 +150,7 @@ class EpisodeBuffer:
     stamp: list[float] = field(default_factory=list)
     state: list[np.ndarray] = field(default_factory=list)
     action: list[np.ndarray] = field(default_factory=list)
+    env_state: list[np.ndarray] = field(default_factory=list)  # empty when the dataset records none
     task: list[str] = field(default_factory=list)
     started: float = field(default_factory=time.monotonic)
 
@@ -141,6 +165,8 @@ class EpisodeBuffer:
         self.stamp.append(float(frame.stamp))
         self.state.append(frame.state)
         self.action.append(frame.action)
+        if frame.env_state is not None:
+            self.env_state.append(frame.env_state)
         self.task.append(frame.task)
         return index
 
@@ -193,6 +219,7 @@ class Episode:
     timestamp: np.ndarray  # (T,) float
     task: list[str]
     capture_time: np.ndarray | None = None  # (T,) s since the epoch; None for a dataset recorded without it
+    env_state: np.ndarray | None = None  # (T, E) float32; None for a dataset without environment state
 
     def __len__(self) -> int:
         return len(self.timestamp)

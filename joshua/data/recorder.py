@@ -348,9 +348,11 @@ class RecordingSession:
                 self.stats.episodes_discarded += 1
                 log.info("episode %d discarded; recording it again", self._episode_index)
             try:
+                # the writer's episode first (opening it can take a second), then the robot's reset:
+                # the robot starts its episode (an expert moves at once) as the first frame can be taken
+                index = writer.begin_episode()
                 if self.before_start is not None:
                     self.before_start()  # a fresh (randomised) episode on the robot before the first frame
-                index = writer.begin_episode()
             finally:
                 with self._lock:
                     if self.before_start is not None:

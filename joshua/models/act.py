@@ -6,6 +6,9 @@ batch, pass the checkpoint's own pre-processor (device, normalise), `predict_act
 the whole chunk, the post-processor unnormalises it, and the first `n_action_steps` come back
 clipped to the joint limits (the node queues them). Robot cameras map to the policy's image keys
 by name (`front` → `observation.images.front`) unless `custom_params.camera_map` says otherwise.
+A checkpoint trained on `observation.environment_state` (a dataset recorded with
+`ai.data_store.environment_state`) gets it from the observation's extras named in
+`custom_params.environment_state`, concatenated in that order (the recording's order).
 
 torch and lerobot are imported inside methods only, so `import joshua.models` stays cheap.
 """
@@ -28,7 +31,7 @@ log = logging.getLogger(__name__)
 
 @ModelRegistry.register(ModelType.ACT)
 class ACTModel(ModelBase):
-    """LeRobot ACT: camera images + joint state → an action chunk."""
+    """LeRobot ACT: camera images + joint state (+ environment state) → an action chunk."""
 
     def __init__(self, config: ModelConfig | dict[str, Any] | None = None, **fields: Any):
         super().__init__(config, **fields)
@@ -64,6 +67,16 @@ class ACTModel(ModelBase):
         if unmapped:
             raise ValueError(f"ai.model.custom_params.camera_map {self.camera_map} leaves the checkpoint's "
                              f"cameras {unmapped} without a robot camera")
+        env_feature = policy_config.env_state_feature
+        self.env_keys = [str(k) for k in params.get("environment_state") or []]
+        self.env_dim = int(env_feature.shape[0]) if env_feature is not None else 0
+        if self.env_dim and not self.env_keys:
+            raise ValueError(f"ACT checkpoint {self.checkpoint} takes a {self.env_dim}-dim observation.environment_state: "
+                             "name the inputs that make it in ai.model.custom_params.environment_state "
+                             "(input topic keys, in the recording's order)")
+        if self.env_keys and not self.env_dim:
+            raise ValueError(f"ai.model.custom_params.environment_state {self.env_keys}: the checkpoint "
+                             f"{self.checkpoint} takes no observation.environment_state")
         self.n_action_steps = int(policy_config.n_action_steps)
         self._torch = torch
         log.info("ACT %s on %s: cameras %s, chunk %d (%d queued)", self.checkpoint, self.device, self.camera_map,
@@ -81,6 +94,16 @@ class ACTModel(ModelBase):
             raise ValueError(f"ACT checkpoint {self.checkpoint} takes a {self.state_dim}-dim observation.state; "
                              f"the observation has {state.shape[0]} joint positions")
         raw["observation.state"] = state
+        if self.env_keys:
+            missing = [key for key in self.env_keys if key not in observation.extras]
+            if missing:
+                raise ValueError(f"ACT reads observation.environment_state from inputs {self.env_keys}; the "
+                                 f"observation has {sorted(observation.extras)} (missing {missing})")
+            env = np.concatenate([np.asarray(observation.extras[k], dtype=np.float32).reshape(-1) for k in self.env_keys])
+            if env.shape[0] != self.env_dim:
+                raise ValueError(f"ACT checkpoint {self.checkpoint} takes a {self.env_dim}-dim "
+                                 f"observation.environment_state; inputs {self.env_keys} hold {env.shape[0]} values")
+            raw["observation.environment_state"] = env
         return raw
 
     def preprocess_input(self, raw_input: dict) -> dict:

@@ -494,7 +494,7 @@ class TrackingConfig(_message.Message):
     def __init__(self, backend: _Optional[str] = ..., uri: _Optional[str] = ..., experiment: _Optional[str] = ..., run_name: _Optional[str] = ..., tags: _Optional[_Mapping[str, str]] = ...) -> None: ...
 
 class DataStoreConfig(_message.Message):
-    __slots__ = ("base_path", "format", "episode_index", "metadata", "storage", "repo_id", "fps", "episode_time_s", "num_episodes", "reset_time_s", "auto_start", "control_topic", "teleop", "video_codec", "use_images", "max_input_age_ms", "upload_retries", "max_frame_gap_s", "frame_gap_policy", "on_interrupt", "episode_info_topic", "discard_failed", "reset_service", "reset_timeout_s")
+    __slots__ = ("base_path", "format", "episode_index", "metadata", "storage", "repo_id", "fps", "episode_time_s", "num_episodes", "reset_time_s", "auto_start", "control_topic", "teleop", "video_codec", "use_images", "max_input_age_ms", "upload_retries", "max_frame_gap_s", "frame_gap_policy", "on_interrupt", "episode_info_topic", "discard_failed", "reset_service", "reset_timeout_s", "environment_state")
     class Format(int, metaclass=_enum_type_wrapper.EnumTypeWrapper):
         __slots__ = ()
         FORMAT_UNSPECIFIED: _ClassVar[DataStoreConfig.Format]
@@ -564,6 +564,7 @@ class DataStoreConfig(_message.Message):
     DISCARD_FAILED_FIELD_NUMBER: _ClassVar[int]
     RESET_SERVICE_FIELD_NUMBER: _ClassVar[int]
     RESET_TIMEOUT_S_FIELD_NUMBER: _ClassVar[int]
+    ENVIRONMENT_STATE_FIELD_NUMBER: _ClassVar[int]
     base_path: str
     format: DataStoreConfig.Format
     episode_index: bool
@@ -588,7 +589,18 @@ class DataStoreConfig(_message.Message):
     discard_failed: bool
     reset_service: str
     reset_timeout_s: float
-    def __init__(self, base_path: _Optional[str] = ..., format: _Optional[_Union[DataStoreConfig.Format, str]] = ..., episode_index: _Optional[bool] = ..., metadata: _Optional[_Mapping[str, str]] = ..., storage: _Optional[_Union[DataStoreConfig.Storage, _Mapping]] = ..., repo_id: _Optional[str] = ..., fps: _Optional[float] = ..., episode_time_s: _Optional[float] = ..., num_episodes: _Optional[int] = ..., reset_time_s: _Optional[float] = ..., auto_start: _Optional[bool] = ..., control_topic: _Optional[str] = ..., teleop: _Optional[str] = ..., video_codec: _Optional[str] = ..., use_images: _Optional[bool] = ..., max_input_age_ms: _Optional[float] = ..., upload_retries: _Optional[int] = ..., max_frame_gap_s: _Optional[float] = ..., frame_gap_policy: _Optional[str] = ..., on_interrupt: _Optional[str] = ..., episode_info_topic: _Optional[str] = ..., discard_failed: _Optional[bool] = ..., reset_service: _Optional[str] = ..., reset_timeout_s: _Optional[float] = ...) -> None: ...
+    environment_state: _containers.RepeatedCompositeFieldContainer[EnvironmentStateSource]
+    def __init__(self, base_path: _Optional[str] = ..., format: _Optional[_Union[DataStoreConfig.Format, str]] = ..., episode_index: _Optional[bool] = ..., metadata: _Optional[_Mapping[str, str]] = ..., storage: _Optional[_Union[DataStoreConfig.Storage, _Mapping]] = ..., repo_id: _Optional[str] = ..., fps: _Optional[float] = ..., episode_time_s: _Optional[float] = ..., num_episodes: _Optional[int] = ..., reset_time_s: _Optional[float] = ..., auto_start: _Optional[bool] = ..., control_topic: _Optional[str] = ..., teleop: _Optional[str] = ..., video_codec: _Optional[str] = ..., use_images: _Optional[bool] = ..., max_input_age_ms: _Optional[float] = ..., upload_retries: _Optional[int] = ..., max_frame_gap_s: _Optional[float] = ..., frame_gap_policy: _Optional[str] = ..., on_interrupt: _Optional[str] = ..., episode_info_topic: _Optional[str] = ..., discard_failed: _Optional[bool] = ..., reset_service: _Optional[str] = ..., reset_timeout_s: _Optional[float] = ..., environment_state: _Optional[_Iterable[_Union[EnvironmentStateSource, _Mapping]]] = ...) -> None: ...
+
+class EnvironmentStateSource(_message.Message):
+    __slots__ = ("topic", "msg_type", "names")
+    TOPIC_FIELD_NUMBER: _ClassVar[int]
+    MSG_TYPE_FIELD_NUMBER: _ClassVar[int]
+    NAMES_FIELD_NUMBER: _ClassVar[int]
+    topic: str
+    msg_type: str
+    names: _containers.RepeatedScalarFieldContainer[str]
+    def __init__(self, topic: _Optional[str] = ..., msg_type: _Optional[str] = ..., names: _Optional[_Iterable[str]] = ...) -> None: ...
 
 class EvaluationConfig(_message.Message):
     __slots__ = ("episodes", "seed", "videos", "ready_timeout_s")

@@ -6,6 +6,8 @@ Interface (node name `recorder`):
   subscribes  robot.cameras[*].topic (sensor_msgs/Image or CompressedImage), robot.joint_state_topic
               (sensor_msgs/JointState → observation.state), robot.command_topic
               (std_msgs/Float64MultiArray → action), /task_description (std_msgs/String, optional),
+              data_store.environment_state[*].topic (Float64MultiArray or PointStamped, optional:
+              concatenated → observation.environment_state, e.g. the box pose and the goal)
               data_store.control_topic (std_msgs/String: start | save | discard | rerecord | stop)
               data_store.episode_info_topic (std_msgs/String, a JSON object from the robot/sim, optional:
               stored with the episode; "state": success | timeout | failure ends it)
@@ -19,7 +21,7 @@ from a non-interactive shell): the open episode is saved or discarded per data_s
 then the recorder exits; a second signal exits at once (the dataset stays valid: saves are atomic).
 
 Sampling is sample-and-hold: each tick takes the newest message of every input. A tick whose
-camera or joint state is older than data_store.max_input_age_ms (or missing), or that the clock
+camera, joint state or environment state is older than data_store.max_input_age_ms (or missing), or that the clock
 thread missed, is a dropped frame, counted with its reason.
 """
 
@@ -51,6 +53,7 @@ class RecorderNode:
     """Owns an rclpy node; kept as a wrapper so this module imports without a ROS graph running."""
 
     def __init__(self, config: joshua_pb2.SystemConfig, session: RecordingSession, node_name: str = "recorder"):
+        from geometry_msgs.msg import PointStamped
         from rclpy.node import Node
         from rclpy.qos import QoSProfile, qos_profile_sensor_data
         from sensor_msgs.msg import CompressedImage, Image, JointState
@@ -70,6 +73,12 @@ class RecorderNode:
         self._task = self.store.metadata.get("task", "")
         self._stop = threading.Event()
         self.ticks = 0
+        # monotonic time the robot answered the last reset: what arrived before it shows the old episode
+        self._reset_at = float("-inf")
+        self._topics = {f"camera:{c.name}": c.topic for c in config.robot.cameras}  # input key → topic
+        self._topics["joint_states"] = config.robot.joint_state_topic
+        self._topics.update({f"env:{i}": source.topic for i, source in enumerate(self.store.environment_state)})
+        self._topics["command"] = config.robot.command_topic
 
         for cam in config.robot.cameras:
             compressed = cam.encoding.lower() in COMPRESSED_ENCODINGS
@@ -83,6 +92,10 @@ class RecorderNode:
             JointState, config.robot.joint_state_topic, lambda m: self._store("joint_states", m), qos_profile_sensor_data
         )
         reliable = QoSProfile(depth=10)
+        for i, source in enumerate(self.store.environment_state):
+            msg_cls = PointStamped if source.msg_type == "geometry_msgs/PointStamped" else Float64MultiArray
+            self.node.create_subscription(msg_cls, source.topic, lambda m, key=f"env:{i}": self._store(key, m),
+                                          qos_profile_sensor_data)
         self.node.create_subscription(Float64MultiArray, config.robot.command_topic, lambda m: self._store("command", m), reliable)
         self.node.create_subscription(String, TASK_TOPIC, self._on_task, reliable)
         self.node.create_subscription(String, self.store.control_topic, self._on_control, reliable)
@@ -144,6 +157,8 @@ class RecorderNode:
         result = future.result()
         if not result.success:
             raise ResetError(f"{where} refused the reset: {result.message or '(no message)'}")
+        with self._lock:
+            self._reset_at = time.monotonic()
         log.info("robot reset for the next episode: %s", result.message or "ok")
 
     def _on_service(self, command: Command, response):
@@ -163,7 +178,12 @@ class RecorderNode:
 
         max_age = self.store.max_input_age_ms / 1000.0
         with self._lock:
-            latest = dict(self._latest)
+            latest, reset_at = dict(self._latest), self._reset_at
+        # after a reset, every input (the command too: the teleop's for the old episode is no label
+        # for the new one) must have arrived since: until then the frame would show the old episode
+        old = next((key for key, (_msg, at) in latest.items() if at < reset_at), None)
+        if old is not None:
+            return None, f"waiting for {self._topics.get(old, old)} after the robot's reset"
         images = {}
         for cam in self.config.robot.cameras:
             entry = latest.get(f"camera:{cam.name}")
@@ -190,6 +210,9 @@ class RecorderNode:
             state = _positions(rosio.joint_state_to_arrays(entry[0], self._joint_order))
         except rosio.MessageError as err:
             return None, f"bad joint state: {err}"
+        env_state, why = self._environment_state(latest, now, max_age)
+        if why:
+            return None, why
         entry = latest.get("command")
         if entry is None:
             return None, "no command yet (is the teleoperator running?)"
@@ -197,7 +220,35 @@ class RecorderNode:
             action = rosio.float64_multiarray_to_array(entry[0], len(self.joint_names)).astype(np.float32)
         except rosio.MessageError as err:
             return None, f"bad command on {self.config.robot.command_topic}: {err}"
-        return Frame(images=images, state=state, action=action, task=self._task or "default", stamp=time.time()), ""
+        return Frame(images=images, state=state, action=action, task=self._task or "default", stamp=time.time(),
+                     env_state=env_state), ""
+
+    def _environment_state(self, latest: dict, now: float, max_age: float) -> tuple[np.ndarray | None, str]:
+        """data_store.environment_state's newest values, concatenated; (None, why) when one is missing,
+        stale or unreadable (the frame is dropped, as for a camera)."""
+        from joshua.ros import io as rosio
+
+        sources = self.store.environment_state
+        if not sources:
+            return None, ""
+        parts = []
+        for i, source in enumerate(sources):
+            entry = latest.get(f"env:{i}")
+            if entry is None:
+                return None, f"no environment state yet from {source.topic}"
+            if max_age and now - entry[1] > max_age:
+                return None, f"stale environment state from {source.topic}"
+            try:
+                if source.msg_type == "geometry_msgs/PointStamped":
+                    values = rosio.point_msg_to_array(entry[0])
+                else:
+                    values = rosio.float64_multiarray_to_array(entry[0], len(source.names))
+            except rosio.MessageError as err:
+                return None, f"bad environment state on {source.topic}: {err}"
+            if not np.all(np.isfinite(values)):
+                return None, f"bad environment state on {source.topic}: non-finite values {values.tolist()}"
+            parts.append(values)
+        return np.concatenate(parts).astype(np.float32), ""
 
     def run_clock(self, progress: ProgressLine | None = None) -> None:
         """Tick at the dataset fps until stopped; missed ticks are dropped frames."""
@@ -227,10 +278,7 @@ class RecorderNode:
         """Topics that have not delivered a first message yet."""
         with self._lock:
             have = set(self._latest)
-        wanted = {f"camera:{c.name}": c.topic for c in self.config.robot.cameras}
-        wanted["joint_states"] = self.config.robot.joint_state_topic
-        wanted["command"] = self.config.robot.command_topic
-        return [topic for key, topic in wanted.items() if key not in have]
+        return [topic for key, topic in self._topics.items() if key not in have]
 
     def wait_for_inputs(self, timeout_s: float) -> list[str]:
         """Wait until every input has a message (or timeout); returns what is still missing."""

@@ -56,12 +56,16 @@ class _Teleop:
         self.published = 0
         self.node.create_timer(1.0 / rate_hz, self._tick)
 
-    def target(self, t: float) -> np.ndarray:
+    def target(self, t: float) -> np.ndarray | None:
+        """The joint targets to publish now; None publishes nothing this tick (the robot holds)."""
         raise NotImplementedError
 
     def _tick(self) -> None:
         t = self.node.get_clock().now().nanoseconds * 1e-9 - self._t0
-        q = np.clip(self.target(t), self.lower, self.upper)
+        target = self.target(t)
+        if target is None:
+            return
+        q = np.clip(target, self.lower, self.upper)
         self._pub.publish(self._msg(data=[float(x) for x in q]))
         self.published += 1
 
@@ -150,24 +154,40 @@ class _ArmState:
         self.names = [j.name for j in config.robot.joints]
         self.q = self.box = self.goal = None
         self.episode = -1
+        self.over = False  # the sim has judged the current episode (success / timeout)
+        # messages of each input since the current episode's status: the first after it may still
+        # have been sampled before the reset
+        self.fresh = {"q": 0, "box": 0, "goal": 0}
         sim = config.robot.sim
         node.create_subscription(JointState, config.robot.joint_state_topic or "/joint_states",
-                                 lambda m: setattr(self, "q", rosio.joint_state_to_arrays(m, self.names).positions),
+                                 lambda m: self._set("q", rosio.joint_state_to_arrays(m, self.names).positions),
                                  qos_profile_sensor_data)
         if sim.object_topic:
             node.create_subscription(Float64MultiArray, sim.object_topic,
-                                     lambda m: setattr(self, "box", np.asarray(m.data, np.float64)), qos_profile_sensor_data)
+                                     lambda m: self._set("box", np.asarray(m.data, np.float64)), qos_profile_sensor_data)
         if sim.target_topic:
             node.create_subscription(PointStamped, sim.target_topic,
-                                     lambda m: setattr(self, "goal", rosio.point_msg_to_array(m)), qos_profile_sensor_data)
+                                     lambda m: self._set("goal", rosio.point_msg_to_array(m)), qos_profile_sensor_data)
         if sim.episode_topic:
             node.create_subscription(String, sim.episode_topic, self._on_episode, 10)
 
     def _on_episode(self, msg) -> None:
         try:
-            self.episode = episode_status(msg.data)["episode"]
+            status = episode_status(msg.data)
         except ValueError as err:
             log.warning("unreadable episode status (%s): %r", err, msg.data[:200])
+            return
+        if status["episode"] != self.episode:
+            self.fresh = dict.fromkeys(self.fresh, 0)
+        self.episode, self.over = status["episode"], status.get("state", "running") != "running"
+
+    def _set(self, name: str, value: np.ndarray) -> None:
+        setattr(self, name, value)
+        self.fresh[name] += 1
+
+    def settled(self) -> bool:
+        """Two messages of every input since the episode's status: the state shows this episode."""
+        return min(self.fresh.values()) >= 2
 
 
 def _arm_model(config: joshua_pb2.SystemConfig):
@@ -194,11 +214,17 @@ class ExpertTeleop(_Teleop):
         self.expert = PickPlaceExpert(_arm_model(config), 1.0 / rate_hz)
         self.seed, self._episode = seed, None
 
-    def target(self, t: float) -> np.ndarray:
+    def target(self, t: float) -> np.ndarray | None:
         st = self.state
         if st.q is None or st.box is None or st.goal is None:
             return self.home
+        if st.over:
+            # judged: hold until the next episode starts, so no command of this plan, computed from
+            # the next episode's reset state before its status arrives, lands in it
+            return None
         if st.episode != self._episode:  # a new episode: a fresh plan (its noise seeded by the episode)
+            if not st.settled():
+                return None  # the plan starts from the arm as the reset left it, not as it was before
             self._episode = st.episode
             self.expert.reset(self.seed + max(st.episode, 0))
         return self.expert.act(st.q, st.box[:3], st.box[3:7], st.goal)

@@ -10,13 +10,14 @@ from joshua.proto import joshua_pb2
 JOINTS = ("j0", "j1", "j2")
 
 
-def schema(height: int = 24, width: int = 32, fps: float = 10.0) -> DatasetSchema:
+def schema(height: int = 24, width: int = 32, fps: float = 10.0, env_state_names: tuple[str, ...] = ()) -> DatasetSchema:
     return DatasetSchema(
         fps=fps,
         cameras=(CameraSpec("front", height, width), CameraSpec("wrist", height, width)),
         state_names=JOINTS,
         action_names=JOINTS,
         robot_type="test_arm",
+        env_state_names=env_state_names,
     )
 
 
@@ -27,7 +28,8 @@ def store_config(fmt: str, **fields) -> joshua_pb2.DataStoreConfig:
 
 
 def frame(episode: int, i: int, spec: DatasetSchema, smooth: bool = False) -> Frame:
-    """Frame i of episode `episode`: smooth gradients (video-friendly) or random noise images."""
+    """Frame i of episode `episode`: smooth gradients (video-friendly) or random noise images, with
+    an environment state when `spec` records one."""
     rng = np.random.default_rng(1000 * episode + i)
     images = {}
     for k, cam in enumerate(spec.cameras):
@@ -43,4 +45,6 @@ def frame(episode: int, i: int, spec: DatasetSchema, smooth: bool = False) -> Fr
         action=rng.normal(size=len(spec.action_names)).astype(np.float32),
         task=f"task {episode % 2}",
         stamp=1.7e9 + i / spec.fps,
+        # drawn last, so frames of a schema without environment state are the ones they always were
+        env_state=rng.normal(size=len(spec.env_state_names)).astype(np.float32) if spec.env_state_names else None,
     )

@@ -13,6 +13,8 @@ from joshua.config import ConfigError, finalize, load_pbtxt
 from joshua.config.compose import compose_system_config
 from joshua.proto import joshua_pb2
 
+ENV = "+ai.data_store.environment_state="
+
 DS = joshua_pb2.DataStoreConfig
 
 
@@ -63,6 +65,17 @@ def test_cloud_option_and_presets(repo_root):
         (["ai.data_store.max_frame_gap_s=-0.1"], r"max_frame_gap_s = -0.1: must be a finite number >= 0"),
         (["ai.data_store.reset_service=sim/reset"], r"reset_service 'sim/reset' must be an absolute ROS name"),
         (["ai.data_store.discard_failed=true"], r"discard_failed needs ai.data_store.episode_info_topic"),
+        ([ENV + "[{topic: box, msg_type: std_msgs/Float64MultiArray, names: [x]}]"],
+         r"environment_state\[0\].topic 'box' must be an absolute topic name"),
+        ([ENV + "[{topic: /box, msg_type: geometry_msgs/PoseStamped, names: [x]}]"],
+         r"environment_state\[0\].msg_type 'geometry_msgs/PoseStamped' \(/box\) is not supported; allowed: "
+         r"std_msgs/Float64MultiArray, geometry_msgs/PointStamped"),
+        ([ENV + "[{topic: /box, msg_type: std_msgs/Float64MultiArray}]"], r"environment_state\[0\].names is empty \(/box\)"),
+        ([ENV + "[{topic: /goal, msg_type: geometry_msgs/PointStamped, names: [x, y]}]"],
+         r"environment_state\[0\].names has 2 names but a geometry_msgs/PointStamped holds 3 values"),
+        ([ENV + "[{topic: /a, msg_type: std_msgs/Float64MultiArray, names: [x]}, "
+                "{topic: /b, msg_type: geometry_msgs/PointStamped, names: [x, y, z]}]"],
+         r"environment_state\[1\].names: 'x' is already a name of the environment state"),
     ],
 )
 def test_bad_data_store_values_name_the_field(overrides, message):

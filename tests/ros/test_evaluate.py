@@ -23,6 +23,8 @@ TASK_TEXT = "pick up the red box and place it at the green marker"
 # Policies that cannot place the box (noise, an 8-step ACT) run to the timeout: 2 s episodes
 # instead of the task's 6 s exercise the same harness.
 SHORT_EPISODES = "robot.sim.episode_s=2"
+TINY_ACT = {"chunk_size": 10, "n_action_steps": 10, "dim_model": 32, "n_heads": 2, "dim_feedforward": 64,
+            "n_encoder_layers": 1, "n_decoder_layers": 1, "latent_dim": 8}   # seconds to train on a CPU
 
 
 def run(script: str, *overrides: str, timeout: float = 300) -> str:
@@ -101,6 +103,21 @@ def test_expert_demos_succeed_and_load_with_stock_lerobot(expert_demos):
     assert all(m["info"]["distance"] < 0.03 for m in meta)
     actions = np.stack([ds[i]["action"].numpy() for i in range(0, ds.num_frames, 10)])
     assert actions[:, 6].min() < 0.01 and actions[:, 6].max() > 0.03   # the gripper opened and closed
+    assert_episodes_start_at_home(ds)
+
+
+def assert_episodes_start_at_home(ds) -> None:
+    """Each demonstration starts where the reset put the arm, so it holds the whole approach (a
+    policy is evaluated from there), and its first action is a step of the new plan, not the end
+    of the last episode's."""
+    from joshua.config.compose import compose_system_config
+
+    home = np.array([j.default_position for j in compose_system_config("record").robot.joints])
+    starts = ds.meta.episodes["dataset_from_index"]
+    for start in starts:
+        state, action = ds[int(start)]["observation.state"].numpy(), ds[int(start)]["action"].numpy()
+        assert np.abs(state - home).max() < 0.15, (int(start), state)
+        assert np.abs(action - state).max() < 0.5, (int(start), action, state)
 
 
 @pytest.mark.slow
@@ -111,12 +128,43 @@ def test_tiny_act_trained_on_the_demos_is_evaluated_through_the_node(expert_demo
         *(f"ai.training.lerobot.{k}={v}" for k, v in {
             "steps": 8, "batch_size": 4, "num_workers": 0, "log_interval": 4, "save_interval": 8,
             "device": "cpu"}.items()),
-        *(f"+policy.overrides.{k}={v}" for k, v in {
-            "chunk_size": 10, "n_action_steps": 10, "dim_model": 32, "n_heads": 2, "dim_feedforward": 64,
-            "n_encoder_layers": 1, "n_decoder_layers": 1, "latent_dim": 8, "pretrained_backbone_weights": '"null"',
-        }.items()), timeout=600)
+        *(f"+policy.overrides.{k}={v}" for k, v in {**TINY_ACT, "pretrained_backbone_weights": '"null"'}.items()),
+        timeout=600)
     out, store = tmp_path / "eval", tmp_path / "mlflow.db"
     run("eval.py", "model=act", f"ai.model.checkpoint={out_train}", "ai.evaluation.episodes=2",
+        "ai.evaluation.videos=1", SHORT_EPISODES, f"tracking.uri=sqlite:///{store}", f"hydra.run.dir={out}")
+    check_evaluation(out, store, 2)
+
+
+@pytest.mark.slow
+def test_environment_state_demos_train_an_act_that_the_node_feeds_the_box_and_goal(tmp_path):
+    """The world-state path end to end: demos recorded with the box pose and the goal as
+    observation.environment_state (no cameras), an ACT trained on them, evaluated through the node,
+    which concatenates the same topics in the same order."""
+    from lerobot.datasets.lerobot_dataset import LeRobotDataset
+
+    root = tmp_path / "state_demos"
+    run("record.py", "experiment=record_pick_place_state", "ai.data_store.num_episodes=2",
+        f"ai.data_store.base_path={root}", f"hydra.run.dir={tmp_path / 'rec'}")
+    ds = LeRobotDataset("local/state_demos", root=root)
+    assert ds.num_episodes == 2 and not ds.meta.camera_keys
+    names = ds.meta.features["observation.environment_state"]["names"]
+    assert names == ["box_x", "box_y", "box_z", "box_qw", "box_qx", "box_qy", "box_qz", "goal_x", "goal_y", "goal_z"]
+    first, last = ds[0]["observation.environment_state"].numpy(), ds[ds.num_frames - 1]["observation.environment_state"].numpy()
+    assert abs(np.linalg.norm(first[3:7]) - 1.0) < 1e-3                  # a unit quaternion: the box pose
+    assert np.linalg.norm(last[:3] - last[7:]) < 0.03                     # the expert placed it: box at the goal
+    assert np.linalg.norm(first[:3] - first[7:]) > 0.03                   # ... which it did not start at
+    assert_episodes_start_at_home(ds)
+
+    out_train = tmp_path / "act"
+    run("train.py", "backend=lerobot", "policy=act", f"dataset.root={root}", "tracking=none",
+        f"ai.training.output_dir={out_train}", f"hydra.run.dir={out_train}",
+        *(f"ai.training.lerobot.{k}={v}" for k, v in {
+            "steps": 8, "batch_size": 4, "num_workers": 0, "log_interval": 4, "save_interval": 8,
+            "device": "cpu"}.items()),
+        *(f"+policy.overrides.{k}={v}" for k, v in TINY_ACT.items()), timeout=600)
+    out, store = tmp_path / "eval", tmp_path / "mlflow.db"
+    run("eval.py", "model=act_state", f"ai.model.checkpoint={out_train}", "ai.evaluation.episodes=2",
         "ai.evaluation.videos=1", SHORT_EPISODES, f"tracking.uri=sqlite:///{store}", f"hydra.run.dir={out}")
     check_evaluation(out, store, 2)
 

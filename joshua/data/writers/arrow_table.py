@@ -14,7 +14,7 @@ import datasets
 import numpy as np
 import pyarrow as pa
 
-from joshua.data.episodes import DatasetSchema
+from joshua.data.episodes import ENV_STATE_KEY, DatasetSchema
 from joshua.data.writers.files import FileEpisodeWriter
 
 WRITER_BATCH_SIZE = 30  # rows per record batch / row group: ~1 s of frames
@@ -30,6 +30,8 @@ def features(schema: DatasetSchema) -> datasets.Features:
         "observation.state": datasets.Sequence(datasets.Value("float32"), length=len(schema.state_names)),
         "action": datasets.Sequence(datasets.Value("float32"), length=len(schema.action_names)),
     }
+    if schema.env_state_names:
+        columns[ENV_STATE_KEY] = datasets.Sequence(datasets.Value("float32"), length=len(schema.env_state_names))
     for cam in schema.cameras:
         columns[cam.key] = datasets.Image()
     return datasets.Features(columns)
@@ -53,6 +55,8 @@ def table_rows(table: pa.Table) -> list[dict[str, Any]]:
     for row in rows:
         row["observation.state"] = np.asarray(row["observation.state"], dtype=np.float32)
         row["action"] = np.asarray(row["action"], dtype=np.float32)
+        if ENV_STATE_KEY in row:
+            row[ENV_STATE_KEY] = np.asarray(row[ENV_STATE_KEY], dtype=np.float32)
     return rows
 
 

@@ -1,7 +1,8 @@
 """CSV format: one CSV file per episode, one column per joint, images as PNG files by path.
 
 Columns: episode_index, frame_index, timestamp, stamp, task, observation.state.<joint>…,
-action.<joint>…, observation.images.<camera> (path relative to the dataset root). Floats are
+action.<joint>…, observation.environment_state.<name>… (only in a dataset that records
+environment state), observation.images.<camera> (path relative to the dataset root). Floats are
 written with Python's shortest round-trip repr, so values read back bit-exactly.
 """
 
@@ -14,7 +15,7 @@ from typing import Any
 
 import numpy as np
 
-from joshua.data.episodes import DatasetSchema
+from joshua.data.episodes import ENV_STATE_KEY, DatasetSchema
 from joshua.data.writers.files import FileEpisodeWriter
 
 
@@ -27,6 +28,7 @@ def _columns(schema: DatasetSchema) -> list[str]:
         "task",
         *(f"observation.state.{n}" for n in schema.state_names),
         *(f"action.{n}" for n in schema.action_names),
+        *(f"{ENV_STATE_KEY}.{n}" for n in schema.env_state_names),
         *(cam.key for cam in schema.cameras),
     ]
 
@@ -44,9 +46,11 @@ class CSVEpisodeWriter(FileEpisodeWriter):
 
     def _write_row(self, table: Any, row: dict[str, Any]) -> None:
         _f, writer = table
-        flat = {k: v for k, v in row.items() if k not in ("observation.state", "action")}
+        flat = {k: v for k, v in row.items() if k not in ("observation.state", "action", ENV_STATE_KEY)}
         flat.update({f"observation.state.{n}": float(v) for n, v in zip(self.schema.state_names, row["observation.state"], strict=True)})
         flat.update({f"action.{n}": float(v) for n, v in zip(self.schema.action_names, row["action"], strict=True)})
+        if self.schema.env_state_names:
+            flat.update({f"{ENV_STATE_KEY}.{n}": float(v) for n, v in zip(self.schema.env_state_names, row[ENV_STATE_KEY], strict=True)})
         writer.writerow(flat)
 
     def _close_table(self, table: Any) -> None:
@@ -59,12 +63,13 @@ class CSVEpisodeWriter(FileEpisodeWriter):
         rows = []
         with open(path, newline="", encoding="utf-8") as f:
             for raw in csv.DictReader(io.StringIO(f.read())):
-                rows.append(
-                    {
-                        **raw,
-                        "timestamp": float(raw["timestamp"]),
-                        "observation.state": np.array([float(raw[f"observation.state.{n}"]) for n in schema.state_names], np.float32),
-                        "action": np.array([float(raw[f"action.{n}"]) for n in schema.action_names], np.float32),
-                    }
-                )
+                row = {
+                    **raw,
+                    "timestamp": float(raw["timestamp"]),
+                    "observation.state": np.array([float(raw[f"observation.state.{n}"]) for n in schema.state_names], np.float32),
+                    "action": np.array([float(raw[f"action.{n}"]) for n in schema.action_names], np.float32),
+                }
+                if schema.env_state_names:
+                    row[ENV_STATE_KEY] = np.array([float(raw[f"{ENV_STATE_KEY}.{n}"]) for n in schema.env_state_names], np.float32)
+                rows.append(row)
         return rows

@@ -35,6 +35,7 @@ import numpy as np
 from PIL import Image
 
 from joshua.data.episodes import (
+    ENV_STATE_KEY,
     DatasetSchema,
     Episode,
     EpisodeBuffer,
@@ -204,7 +205,7 @@ class FileEpisodeWriter(EpisodeWriter):
 
     def _row(self, frame: Frame, frame_index: int) -> dict[str, Any]:
         assert self.buffer is not None
-        return {
+        row = {
             "episode_index": self.buffer.episode_index,
             "frame_index": frame_index,
             "timestamp": self.buffer.timestamp[frame_index],
@@ -213,6 +214,9 @@ class FileEpisodeWriter(EpisodeWriter):
             "observation.state": frame.state,
             "action": frame.action,
         }
+        if self.schema.env_state_names:
+            row[ENV_STATE_KEY] = frame.env_state
+        return row
 
     def add_frame(self, frame: Frame) -> None:
         if self.buffer is None or self._pool is None:
@@ -359,6 +363,9 @@ class FileEpisodeWriter(EpisodeWriter):
                     timestamp=np.array([r["timestamp"] for r in rows], dtype=np.float64),
                     task=[r["task"] for r in rows],
                     capture_time=np.array([r["stamp"] for r in rows], dtype=np.float64),
+                    env_state=np.stack([r[ENV_STATE_KEY] for r in rows]).astype(np.float32)
+                    if schema.env_state_names
+                    else None,
                 )
             )
         return episodes

@@ -1,7 +1,8 @@
 """JSONL format: one JSON Lines file per episode, one object per frame, images as PNG files by path.
 
 Each line: {"episode_index", "frame_index", "timestamp", "stamp", "task", "observation.state": [...],
-"action": [...], "observation.images.<camera>": "images/<camera>/episode_…/frame_….png"}.
+"action": [...], "observation.images.<camera>": "images/<camera>/episode_…/frame_….png"}, plus
+"observation.environment_state": [...] (after "action") in a dataset that records environment state.
 """
 
 from __future__ import annotations
@@ -12,7 +13,7 @@ from typing import Any
 
 import numpy as np
 
-from joshua.data.episodes import DatasetSchema
+from joshua.data.episodes import ENV_STATE_KEY, DatasetSchema
 from joshua.data.writers.files import FileEpisodeWriter
 
 
@@ -40,5 +41,7 @@ class JSONLEpisodeWriter(FileEpisodeWriter):
                 row = json.loads(line)
                 row["observation.state"] = np.asarray(row["observation.state"], np.float32)
                 row["action"] = np.asarray(row["action"], np.float32)
+                if ENV_STATE_KEY in row:
+                    row[ENV_STATE_KEY] = np.asarray(row[ENV_STATE_KEY], np.float32)
                 rows.append(row)
         return rows

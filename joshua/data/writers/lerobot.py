@@ -50,6 +50,7 @@ from typing import Any
 import numpy as np
 
 from joshua.data.episodes import (
+    ENV_STATE_KEY,
     DatasetSchema,
     Episode,
     EpisodeBuffer,
@@ -156,6 +157,8 @@ def lerobot_features(schema: DatasetSchema, use_videos: bool = True) -> dict[str
         }
     features["observation.state"] = {"dtype": "float32", "shape": (len(schema.state_names),), "names": list(schema.state_names)}
     features["action"] = {"dtype": "float32", "shape": (len(schema.action_names),), "names": list(schema.action_names)}
+    if schema.env_state_names:
+        features[ENV_STATE_KEY] = {"dtype": "float32", "shape": (len(schema.env_state_names),), "names": list(schema.env_state_names)}
     features[CAPTURE_TIME] = {"dtype": "float64", "shape": (1,), "names": None}
     return features
 
@@ -269,6 +272,8 @@ class LeRobotWriter(EpisodeWriter):
         shutil.rmtree(scratch)
 
     def _check_features(self) -> None:
+        from lerobot.utils.constants import DEFAULT_FEATURES
+
         info = json.loads((self.root / INFO).read_text())
         have, want = info["features"], lerobot_features(self.schema, bool(info.get("video_path")) and self.use_videos)
         if CAPTURE_TIME not in have:
@@ -280,6 +285,13 @@ class LeRobotWriter(EpisodeWriter):
                     f"{self.root}: feature {key!r} is {got} in the existing dataset but this robot gives {spec}; "
                     "record into a new data_store.base_path"
                 )
+        # LeRobot refuses a frame that lacks one of the dataset's features, but only at the first frame
+        extra = sorted(set(have) - set(want) - set(DEFAULT_FEATURES))
+        if extra:
+            raise StorageError(
+                f"{self.root}: the existing dataset has feature(s) {extra} that this robot does not give; "
+                "record into a new data_store.base_path"
+            )
         if abs(float(info["fps"]) - self.schema.fps) > 1e-9:
             raise StorageError(f"{self.root}: dataset fps is {info['fps']}, data_store.fps is {self.schema.fps}")
 
@@ -419,6 +431,8 @@ class LeRobotWriter(EpisodeWriter):
         self.schema.check_frame(frame)
         self.buffer.append(frame)
         item: dict[str, Any] = {"observation.state": frame.state, "action": frame.action, "task": frame.task or "default"}
+        if self.schema.env_state_names:
+            item[ENV_STATE_KEY] = frame.env_state
         if self._capture_time:
             item[CAPTURE_TIME] = np.array([frame.stamp - self.buffer.stamp[0]], dtype=np.float64)
         for cam in self.schema.cameras:
@@ -540,6 +554,7 @@ class LeRobotWriter(EpisodeWriter):
         columns = dataset.hf_dataset.with_format(None)
         episode_of = [int(e) for e in columns["episode_index"]]
         capture = columns[CAPTURE_TIME] if CAPTURE_TIME in info["features"] else None
+        has_env_state = ENV_STATE_KEY in info["features"]
         starts = {row["index"]: row.get("capture_start") or 0.0 for row in cls.read_episode_meta(root)}
         episodes = []
         for ep in range(dataset.meta.total_episodes):
@@ -562,6 +577,9 @@ class LeRobotWriter(EpisodeWriter):
                     capture_time=None
                     if capture is None
                     else starts[ep] + np.array([float(np.ravel(capture[i])[0]) for i in rows]),
+                    env_state=np.stack([item[ENV_STATE_KEY].numpy() for item in items]).astype(np.float32)
+                    if has_env_state
+                    else None,
                 )
             )
         return episodes
