@@ -186,11 +186,9 @@ class RecorderNode:
             return None, f"waiting for {self._topics.get(old, old)} after the robot's reset"
         images = {}
         for cam in self.config.robot.cameras:
-            entry = latest.get(f"camera:{cam.name}")
-            if entry is None:
-                return None, f"no image yet from {cam.topic}"
-            if max_age and now - entry[1] > max_age:
-                return None, f"stale image from {cam.topic}"
+            entry, why = self._fresh(latest, f"camera:{cam.name}", "image", now, max_age)
+            if why:
+                return None, why
             try:
                 if self._compressed[cam.name]:
                     image = rosio.compressed_image_msg_to_array(entry[0])
@@ -223,6 +221,15 @@ class RecorderNode:
         return Frame(images=images, state=state, action=action, task=self._task or "default", stamp=time.time(),
                      env_state=env_state), ""
 
+    def _fresh(self, latest: dict, key: str, what: str, now: float, max_age: float) -> tuple[tuple | None, str]:
+        """The newest (message, receipt time) of input `key`, or (None, why): none yet, or stale."""
+        entry = latest.get(key)
+        if entry is None:
+            return None, f"no {what} yet from {self._topics[key]}"
+        if max_age and now - entry[1] > max_age:
+            return None, f"stale {what} from {self._topics[key]}"
+        return entry, ""
+
     def _environment_state(self, latest: dict, now: float, max_age: float) -> tuple[np.ndarray | None, str]:
         """data_store.environment_state's newest values, concatenated; (None, why) when one is missing,
         stale or unreadable (the frame is dropped, as for a camera)."""
@@ -233,11 +240,9 @@ class RecorderNode:
             return None, ""
         parts = []
         for i, source in enumerate(sources):
-            entry = latest.get(f"env:{i}")
-            if entry is None:
-                return None, f"no environment state yet from {source.topic}"
-            if max_age and now - entry[1] > max_age:
-                return None, f"stale environment state from {source.topic}"
+            entry, why = self._fresh(latest, f"env:{i}", "environment state", now, max_age)
+            if why:
+                return None, why
             try:
                 if source.msg_type == "geometry_msgs/PointStamped":
                     values = rosio.point_msg_to_array(entry[0])
