@@ -343,6 +343,16 @@ def close_wire() -> None:
         _WIRE = None
 
 
+def _wait_for(condition: Callable[[], bool], timeout_s: float) -> bool:
+    """Poll `condition` every 10 ms until it holds or `timeout_s` passes; returns whether it held."""
+    deadline = time.monotonic() + timeout_s
+    while not condition():
+        if time.monotonic() >= deadline:
+            return False
+        time.sleep(0.01)
+    return True
+
+
 def on_node(
     config: joshua_pb2.SystemConfig,
     seconds: float,
@@ -371,9 +381,7 @@ def on_node(
     node = InferenceNode(c, model=model, context=w.context, log_period_s=5.0, node_name=f"rt{suffix[3:]}")
     w.executor.add_node(node)
     robot = Robot(w, c)
-    deadline = time.monotonic() + 5
-    while robot.joints.get_subscription_count() < 1 and time.monotonic() < deadline:
-        time.sleep(0.01)
+    _wait_for(lambda: robot.joints.get_subscription_count() >= 1, 5.0)
     node.start()
     if stream:
         robot.stream()
@@ -554,9 +562,7 @@ def _episodes(payloads: Callable[[int], str], period_s: float, seconds: float = 
             from joshua.ros import qos as rosqos
 
             pub = robot.node.create_publisher(String, robot.config.ai.model.episode_topic, rosqos.command_qos())
-            matched = time.monotonic() + 10.0
-            while pub.get_subscription_count() < 1 and time.monotonic() < matched:
-                time.sleep(0.01)
+            _wait_for(lambda: pub.get_subscription_count() >= 1, 10.0)
             start, i = time.monotonic(), 0
             while time.monotonic() - start < seconds:
                 pub.publish(String(data=payloads(i)))
@@ -565,9 +571,7 @@ def _episodes(payloads: Callable[[int], str], period_s: float, seconds: float = 
             if last is not None:
                 resets = node.stats.episode_resets
                 pub.publish(String(data=last))
-                deadline = time.monotonic() + 10.0
-                while node.stats.episode_resets == resets and time.monotonic() < deadline:
-                    time.sleep(0.01)
+                _wait_for(lambda: node.stats.episode_resets != resets, 10.0)
                 time.sleep(0.1)  # and the node commands after it
             rows = np.array([c for _, c in robot.commands if len(c) == DIM]).reshape(-1, DIM)
             before = np.vstack([MEASURED[None, :DIM], rows[:-1]])
