@@ -39,6 +39,7 @@ class ACTModel(ModelBase):
         from lerobot.configs import PreTrainedConfig
         from lerobot.policies import make_pre_post_processors
         from lerobot.policies.act import ACTPolicy
+        from lerobot.utils.constants import OBS_ENV_STATE
 
         if not self.config.checkpoint:
             raise ValueError("ai.model.checkpoint is required for ACT: a pretrained_model folder or a "
@@ -77,6 +78,7 @@ class ACTModel(ModelBase):
         if self.env_keys and not self.env_dim:
             raise ValueError(f"ai.model.custom_params.environment_state {self.env_keys}: the checkpoint "
                              f"{self.checkpoint} takes no observation.environment_state")
+        self._env_key = OBS_ENV_STATE
         self.n_action_steps = int(policy_config.n_action_steps)
         self._torch = torch
         log.info("ACT %s on %s: cameras %s, chunk %d (%d queued)", self.checkpoint, self.device, self.camera_map,
@@ -103,7 +105,7 @@ class ACTModel(ModelBase):
             if env.shape[0] != self.env_dim:
                 raise ValueError(f"ACT checkpoint {self.checkpoint} takes a {self.env_dim}-dim "
                                  f"observation.environment_state; inputs {self.env_keys} hold {env.shape[0]} values")
-            raw["observation.environment_state"] = env
+            raw[self._env_key] = env
         return raw
 
     def preprocess_input(self, raw_input: dict) -> dict:
